@@ -1,0 +1,40 @@
+# Two commands do all the set-up on a fresh machine:
+#   make demo   creates .venv, installs, runs every stage that exists on the quick preset
+#   make test   creates .venv, installs, runs the whole test suite on 2 cores
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+STAMP := $(VENV)/.installed
+PRESET ?= quick
+SEED ?= 7
+WORLD := worlds/$(PRESET)-$(SEED)
+
+.PHONY: demo test lint bench clean install
+
+$(STAMP): setup.cfg pyproject.toml constraints.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -c constraints.txt -e '.[dev]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) scripts/generate_world.py --preset $(PRESET) --seed $(SEED) --out $(WORLD)
+	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out datasets/$(PRESET)-$(SEED) --workers 2
+	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png"
+
+test: $(STAMP)
+	$(VENV)/bin/ruff check cadence_bullet scripts tests
+	$(VENV)/bin/pytest -n 2 -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check cadence_bullet scripts tests
+
+bench: $(STAMP)
+	$(PY) -m cadence_bullet.bench world
+	$(PY) -m cadence_bullet.bench render
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

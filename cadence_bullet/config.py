@@ -1,0 +1,315 @@
+"""Presets (``tiny``, ``quick``, ``paper``) as typed, frozen dataclasses, and YAML overrides.
+
+Every number a stage uses lives here, with its unit in the field name. A preset is a
+:class:`Preset` holding one section per stage; ``load_config(preset, yaml_path)`` applies a YAML
+file of overrides, nested by section, e.g.::
+
+    world:
+      size_m: 96
+    camera:
+      width_px: 128
+      height_px: 72
+
+Unknown keys are an error that names the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Mapping
+
+from cadence_bullet.errors import ConfigError
+
+DepthKind = Literal["planar", "perspective"]
+Renderer = Literal["tiny", "egl"]
+SplitMode = Literal["random", "quadrant"]
+YawMode = Literal["continuous", "headings"]
+
+
+def _check(cond: bool, msg: str) -> None:
+    if not cond:
+        raise ConfigError(msg)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """The procedural neighbourhood."""
+
+    size_m: float = 160.0
+    """Side of the square map, metres; the map spans [-size_m/2, size_m/2) in x and y."""
+    grid_res_m: float = 2.0
+    """Cell size of the flight-plane occupancy grid, metres."""
+    flight_alt_m: float = 4.0
+    """Altitude of the flight plane above the ground, metres."""
+    safety_margin_m: float = 0.5
+    """Horizontal clearance added around obstacles in the flight grid, metres."""
+    vertical_margin_m: float = 0.5
+    """Half-height of the slab around flight_alt_m in which geometry is an obstacle, metres."""
+    street_width_min_m: float = 8.0
+    """Narrowest street (kerb to kerb plus sidewalks), metres."""
+    street_width_max_m: float = 12.0
+    """Widest street, metres."""
+    block_min_m: float = 26.0
+    """Shortest side of a city block between streets, metres."""
+    block_max_m: float = 50.0
+    """Longest side of a city block between streets, metres."""
+    park_fraction: float = 0.12
+    """Probability that a block is a park (trees, open lawn) instead of houses."""
+    field_fraction: float = 0.06
+    """Probability that a block is an open field (a few trees)."""
+    tile_m: float = 64.0
+    """Side of the square tiles that visual meshes are merged into, metres."""
+    texture_px: int = 256
+    """Side of each procedural texture image, pixels."""
+
+    def __post_init__(self) -> None:
+        _check(self.size_m > 0, f"world.size_m must be > 0, got {self.size_m}")
+        _check(self.grid_res_m > 0, f"world.grid_res_m must be > 0, got {self.grid_res_m}")
+        n = self.size_m / self.grid_res_m
+        _check(abs(n - round(n)) < 1e-9,
+               f"world.size_m {self.size_m} must be a multiple of grid_res_m {self.grid_res_m}")
+        _check(self.flight_alt_m > 0, f"world.flight_alt_m must be > 0, got {self.flight_alt_m}")
+        _check(self.safety_margin_m >= 0, "world.safety_margin_m must be >= 0")
+        _check(self.vertical_margin_m >= 0, "world.vertical_margin_m must be >= 0")
+        _check(0 < self.street_width_min_m <= self.street_width_max_m,
+               "world.street_width_min_m must be in (0, street_width_max_m]")
+        _check(0 < self.block_min_m <= self.block_max_m, "world.block_min_m must be in (0, block_max_m]")
+        _check(0 <= self.park_fraction + self.field_fraction < 1,
+               "world.park_fraction + field_fraction must be in [0, 1)")
+        _check(self.tile_m > 0, "world.tile_m must be > 0")
+        _check(16 <= self.texture_px <= 2048, "world.texture_px must be in [16, 2048]")
+
+    @property
+    def grid_cells(self) -> int:
+        """Cells per side of the flight grid."""
+        return int(round(self.size_m / self.grid_res_m))
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The forward-looking RGB + depth camera (AirSim's defaults: 256x144, 90 degrees)."""
+
+    width_px: int = 256
+    """Image width, pixels."""
+    height_px: int = 144
+    """Image height, pixels."""
+    hfov_deg: float = 90.0
+    """Horizontal field of view, degrees."""
+    pitch_deg: float = 0.0
+    """Camera pitch relative to the body, degrees, positive looks up."""
+    min_range_m: float = 1.0
+    """Depth values below this are clipped to it, metres."""
+    max_range_m: float = 255.0
+    """Depth values above this (and the sky) are set to it, metres."""
+    near_m: float = 0.1
+    """Near clipping plane of the renderer, metres."""
+    depth_kind: DepthKind = "perspective"
+    """'perspective': metres along the pixel ray (AirSim DepthPerspective); 'planar': along the axis."""
+    renderer: Renderer = "tiny"
+    """'tiny' (TinyRenderer, CPU, default) or 'egl' (the EGL plugin, opt-in for GPU machines)."""
+    shadows: bool = False
+    """Cast shadows (costs 2-2.6x render time with TinyRenderer)."""
+
+    def __post_init__(self) -> None:
+        _check(8 <= self.width_px <= 4096, f"camera.width_px must be in [8, 4096], got {self.width_px}")
+        _check(8 <= self.height_px <= 4096, f"camera.height_px must be in [8, 4096], got {self.height_px}")
+        _check(1 <= self.hfov_deg <= 170, f"camera.hfov_deg must be in [1, 170], got {self.hfov_deg}")
+        _check(-89 <= self.pitch_deg <= 89, f"camera.pitch_deg must be in [-89, 89], got {self.pitch_deg}")
+        _check(0 < self.near_m < self.min_range_m < self.max_range_m,
+               "camera ranges must satisfy 0 < near_m < min_range_m < max_range_m")
+        _check(self.depth_kind in ("planar", "perspective"),
+               f"camera.depth_kind must be 'planar' or 'perspective', got {self.depth_kind!r}")
+        _check(self.renderer in ("tiny", "egl"), f"camera.renderer must be 'tiny' or 'egl', got {self.renderer!r}")
+
+
+@dataclass(frozen=True)
+class DroneConfig:
+    """The kinematic drone, its discrete actions and its sensors."""
+
+    move_magnitudes_m: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0)
+    """Magnitudes of strafe-right, strafe-left and forward moves, metres (multiples of the grid)."""
+    collision_threshold_m: float = 1.0
+    """A move stops before a step whose path comes closer than this to a surface, metres."""
+    range_max_m: float = 10.0
+    """Maximum range of the distance sensor, metres."""
+    gps_noise_std_m: float = 0.0
+    """Standard deviation of the Gaussian noise on the reported x, y, z, metres."""
+    yaw_noise_std_deg: float = 0.0
+    """Standard deviation of the Gaussian noise on the reported yaw, degrees."""
+
+    def __post_init__(self) -> None:
+        _check(len(self.move_magnitudes_m) > 0, "drone.move_magnitudes_m must not be empty")
+        _check(all(m > 0 for m in self.move_magnitudes_m), "drone.move_magnitudes_m must be > 0")
+        _check(self.collision_threshold_m >= 0, "drone.collision_threshold_m must be >= 0")
+        _check(self.range_max_m > 0, "drone.range_max_m must be > 0")
+        _check(self.gps_noise_std_m >= 0 and self.yaw_noise_std_deg >= 0, "drone noise std must be >= 0")
+
+
+@dataclass(frozen=True)
+class CollectConfig:
+    """RGB-D data collection."""
+
+    n_samples: int = 20000
+    """Number of RGB-depth pairs to collect."""
+    shard_size: int = 500
+    """Samples per shard file."""
+    split_mode: SplitMode = "random"
+    """'random': split by the fractions below; 'quadrant': train quadrants vs the hold-out quadrant."""
+    train_fraction: float = 0.4
+    """Fraction of samples in the train split (random mode)."""
+    val_fraction: float = 0.1
+    """Fraction of samples in the validation split (random mode); the rest is test."""
+    yaw_mode: YawMode = "continuous"
+    """'continuous': yaw uniform in [0, 360); 'headings': one of 0, 90, 180, 270 degrees."""
+    alt_jitter_m: float = 0.5
+    """Altitude jitter around the flight altitude, metres (uniform, +-)."""
+    pitch_jitter_deg: float = 5.0
+    """Camera pitch jitter, degrees (uniform, +-)."""
+    workers: int = 1
+    """Parallel render processes."""
+
+    def __post_init__(self) -> None:
+        _check(self.n_samples > 0, f"collect.n_samples must be > 0, got {self.n_samples}")
+        _check(self.shard_size > 0, f"collect.shard_size must be > 0, got {self.shard_size}")
+        _check(self.split_mode in ("random", "quadrant"), f"collect.split_mode must be 'random' or 'quadrant'")
+        _check(self.yaw_mode in ("continuous", "headings"), f"collect.yaw_mode must be 'continuous' or 'headings'")
+        _check(0 < self.train_fraction and 0 <= self.val_fraction and self.train_fraction + self.val_fraction <= 1,
+               "collect fractions must satisfy 0 < train, 0 <= val, train + val <= 1")
+        _check(self.alt_jitter_m >= 0 and self.pitch_jitter_deg >= 0, "collect jitters must be >= 0")
+        _check(self.workers >= 1, f"collect.workers must be >= 1, got {self.workers}")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A whole configuration: one section per stage."""
+
+    name: str = "quick"
+    """Preset name, recorded next to every artefact."""
+    seed: int = 7
+    """Default seed of every stage (a script's --seed overrides it)."""
+    world: WorldConfig = field(default_factory=WorldConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    drone: DroneConfig = field(default_factory=DroneConfig)
+    collect: CollectConfig = field(default_factory=CollectConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+PRESETS: dict[str, Preset] = {
+    "tiny": Preset(
+        name="tiny",
+        world=WorldConfig(size_m=48.0, grid_res_m=2.0, block_min_m=18.0, block_max_m=30.0,
+                          park_fraction=0.0, field_fraction=0.0, tile_m=48.0, texture_px=64),
+        camera=CameraConfig(width_px=64, height_px=36),
+        drone=DroneConfig(move_magnitudes_m=(2.0, 4.0, 8.0, 16.0)),
+        collect=CollectConfig(n_samples=40, shard_size=16),
+    ),
+    "quick": Preset(
+        name="quick",
+        world=WorldConfig(size_m=160.0, grid_res_m=2.0),
+        camera=CameraConfig(width_px=128, height_px=72),
+        drone=DroneConfig(move_magnitudes_m=(2.0, 4.0, 8.0, 16.0, 32.0)),
+        collect=CollectConfig(n_samples=20000, shard_size=500),
+    ),
+    "paper": Preset(
+        name="paper",
+        world=WorldConfig(size_m=480.0, grid_res_m=1.0, tile_m=80.0),
+        camera=CameraConfig(width_px=256, height_px=144),
+        drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0)),
+        collect=CollectConfig(n_samples=20000, shard_size=500),
+    ),
+}
+
+
+def get_preset(name: str) -> Preset:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
+
+
+def _coerce(value: Any, typ: Any, where: str) -> Any:
+    """Convert a YAML scalar or list to the dataclass field type, or raise ConfigError."""
+    origin = typing.get_origin(typ)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {value!r}")
+        (elem,) = {a for a in typing.get_args(typ) if a is not Ellipsis}
+        return tuple(_coerce(v, elem, where) for v in value)
+    if origin is Literal:
+        if value not in typing.get_args(typ):
+            raise ConfigError(f"{where}: expected one of {typing.get_args(typ)}, got {value!r}")
+        return value
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        return float(value)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise AssertionError(f"unsupported config type {typ} at {where}")
+
+
+def apply_overrides(obj: Any, overrides: Mapping[str, Any], where: str = "") -> Any:
+    """Return a copy of the dataclass ``obj`` with nested ``overrides`` applied.
+
+    Raises:
+        ConfigError: an unknown key (named with its dotted path) or a value of the wrong type.
+    """
+    if not isinstance(overrides, Mapping):
+        raise ConfigError(f"{where or 'config'}: expected a mapping of keys, got {overrides!r}")
+    hints = typing.get_type_hints(type(obj))
+    fields = {f.name for f in dataclasses.fields(obj)}
+    changes = {}
+    for key, value in overrides.items():
+        path = f"{where}.{key}" if where else str(key)
+        if key not in fields:
+            raise ConfigError(f"unknown config key {path!r} (known: {', '.join(sorted(fields))})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = apply_overrides(current, value, path)
+        else:
+            changes[key] = _coerce(value, hints[key], path)
+    return dataclasses.replace(obj, **changes)
+
+
+def load_config(preset: str = "quick", config_file: str | Path | None = None,
+                overrides: Mapping[str, Any] | None = None) -> Preset:
+    """The named preset with the YAML file's overrides, then ``overrides``, applied."""
+    cfg = get_preset(preset)
+    if config_file is not None:
+        import yaml
+
+        path = Path(config_file)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"{path}: config file not found") from None
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+        if data:
+            try:
+                cfg = apply_overrides(cfg, data)
+            except ConfigError as e:
+                raise ConfigError(f"{path}: {e}") from None
+    if overrides:
+        cfg = apply_overrides(cfg, overrides)
+    return cfg
+
+
+def preset_from_dict(data: Mapping[str, Any]) -> Preset:
+    """Rebuild a :class:`Preset` from ``Preset.to_dict()`` output (e.g. read from a manifest)."""
+    return apply_overrides(Preset(), dict(data))
