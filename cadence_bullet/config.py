@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import dataclasses
 import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Literal
 
 from cadence_bullet.errors import ConfigError
 
@@ -174,8 +175,8 @@ class CollectConfig:
     def __post_init__(self) -> None:
         _check(self.n_samples > 0, f"collect.n_samples must be > 0, got {self.n_samples}")
         _check(self.shard_size > 0, f"collect.shard_size must be > 0, got {self.shard_size}")
-        _check(self.split_mode in ("random", "quadrant"), f"collect.split_mode must be 'random' or 'quadrant'")
-        _check(self.yaw_mode in ("continuous", "headings"), f"collect.yaw_mode must be 'continuous' or 'headings'")
+        _check(self.split_mode in ("random", "quadrant"), "collect.split_mode must be 'random' or 'quadrant'")
+        _check(self.yaw_mode in ("continuous", "headings"), "collect.yaw_mode must be 'continuous' or 'headings'")
         _check(0 < self.train_fraction and 0 <= self.val_fraction and self.train_fraction + self.val_fraction <= 1,
                "collect fractions must satisfy 0 < train, 0 <= val, train + val <= 1")
         _check(self.alt_jitter_m >= 0 and self.pitch_jitter_deg >= 0, "collect jitters must be >= 0")

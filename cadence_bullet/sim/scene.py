@@ -40,8 +40,9 @@ def connect(egl: bool = False) -> int:
     """A new headless PyBullet client (DIRECT); with ``egl`` the EGL render plugin is loaded."""
     client = p.connect(p.DIRECT)
     if egl:
-        from cadence_bullet.errors import RendererError
         import pkgutil
+
+        from cadence_bullet.errors import RendererError
 
         plugin = pkgutil.get_loader("eglRenderer")
         path = plugin.get_filename() if plugin else None
@@ -102,7 +103,8 @@ def load_world(world_dir: str | Path, client: int | None = None, collision: bool
     return scene
 
 
-def ray_test(client: int, origins: np.ndarray, ends: np.ndarray, hit_number: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def ray_test(client: int, origins: np.ndarray, ends: np.ndarray,
+             hit_number: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Batched ray tests, chunked below PyBullet's per-call limit.
 
     Args:
@@ -168,8 +170,10 @@ def probe_cells(scene: Scene, ix: np.ndarray, iy: np.ndarray, n_lines: int = 11)
     b, _ = ray_test(scene.client, np.concatenate([o1, o2]), np.concatenate([e1, e2]))
     crossed = (b.reshape(2, m, n_lines) >= 0).any(axis=(0, 2))
     centre = np.stack([cx, cy, np.full(m, alt)], 1)
+    beyond = centre.copy()
+    beyond[:, 0] = scene.cfg.size_m / 2 + 5.0  # past the map edge: outside every body
     inside = np.array([any(h.count(body) % 2 for body in set(h))
-                       for h in all_hits(scene.client, centre, centre + [60.0, 0.0, 0.0])])
+                       for h in all_hits(scene.client, centre, beyond, max_hits=256)])
     top = np.stack([cx, cy, np.full(m, alt + 100.0)], 1)
     above, _ = ray_test(scene.client, top, centre)
     return crossed | inside, above >= 0

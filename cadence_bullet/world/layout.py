@@ -161,6 +161,8 @@ class _Builder:
     def car(self, x: float, y: float, yaw_deg: float) -> None:
         length, width, height = CAR_DIMS_M
         s = self.rng.uniform(0.9, 1.1)
+        if not self.inside(x, y, pad=length * s / 2 + 0.1):
+            return
         self.add("car", x, y, {"length_m": length * s, "width_m": width * s, "height_m": height * s},
                  {"paint": str(self.rng.choice(PAINT_MATERIALS)), "glass": "car_glass"}, yaw_deg=yaw_deg)
 
@@ -246,14 +248,14 @@ def generate_objects(cfg: WorldConfig, seed: int) -> list[dict]:
         if cand:
             kinds[int(rng.choice(cand))] = "park"
 
-    for blk, kind in zip(blocks, kinds):
+    for blk, kind in zip(blocks, kinds, strict=True):
         if kind in ("dense", "suburban", "strip"):
             # the block's own lawn: no ground plane under the whole map, so no pixel is drawn twice
             b.flat("lawn", blk, "grass", 0.0)
         if kind in ("dense", "suburban"):
             _lay_housing_block(b, blk, dense=kind == "dense")
     # trees go in after every house so that the overlap check sees all of them
-    for blk, kind in zip(blocks, kinds):
+    for blk, kind in zip(blocks, kinds, strict=True):
         if kind == "park":
             _lay_park(b, blk)
         elif kind == "field":
@@ -336,15 +338,20 @@ _FRONT_YAW = {"S": 270.0, "N": 90.0, "W": 180.0, "E": 0.0}
 
 
 def _lay_housing_block(b: _Builder, blk: Rect, dense: bool) -> None:
-    rng = b.rng
-    along_x = blk.w >= blk.h
+    rng, half = b.rng, b.half
+    # lots front onto streets, never onto the map edge
+    street_side = {"S": blk.y0 > -half + 0.5, "N": blk.y1 < half - 0.5,
+                   "W": blk.x0 > -half + 0.5, "E": blk.x1 < half - 0.5}
+    opts_x = [f for f in ("S", "N") if street_side[f]]
+    opts_y = [f for f in ("W", "E") if street_side[f]]
+    along_x = (blk.w >= blk.h and bool(opts_x)) or not opts_y
+    fronts = (opts_x or ["S"]) if along_x else opts_y
     length, depth = (blk.w, blk.h) if along_x else (blk.h, blk.w)
-    fronts = ("S", "N") if along_x else ("W", "E")
     min_depth = 11.0 if dense else 14.0
-    if depth >= 2 * min_depth:
+    if len(fronts) == 2 and depth >= 2 * min_depth:
         rows = [(fronts[0], depth / 2), (fronts[1], depth / 2)]
     else:
-        rows = [(fronts[int(rng.integers(2))], depth)]
+        rows = [(fronts[int(rng.integers(len(fronts)))], depth)]
     for front, lot_depth in rows:
         # split the street frontage into lots of random widths
         widths = []

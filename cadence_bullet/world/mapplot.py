@@ -8,9 +8,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
-
 import numpy as np  # noqa: E402
+from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
 
 KIND_COLOURS = {
     "road": "#4d4d52", "sidewalk": "#b8b5ad", "marking": "#f2f2e6", "driveway": "#c9c6be",
@@ -32,7 +31,8 @@ def render_map(world: dict, grids: dict[str, np.ndarray]) -> bytes:
         col = KIND_COLOURS[k]
         if k == "house":
             for dx0, dy0, dx1, dy1 in d["parts"]:
-                ax.add_patch(Rectangle((p["x"] + dx0, p["y"] + dy0), dx1 - dx0, dy1 - dy0, fc=col, ec="#5a2418", lw=0.4))
+                ax.add_patch(Rectangle((p["x"] + dx0, p["y"] + dy0), dx1 - dx0, dy1 - dy0,
+                                       fc=col, ec="#5a2418", lw=0.4))
         elif k == "tree":
             ax.add_patch(Circle((p["x"], p["y"]), d["crown_radius_m"], fc=col, ec="#1b5222", lw=0.3, alpha=0.85))
         elif k == "pole":

@@ -39,6 +39,10 @@ def quadrant_of(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return q.astype(np.int8)
 
 
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
 def _hull_2d(pts: np.ndarray) -> np.ndarray:
     """Convex hull (counter-clockwise, Andrew's monotone chain) of (K, 2) points."""
     pts = np.unique(np.round(pts, 9), axis=0)
@@ -48,7 +52,7 @@ def _hull_2d(pts: np.ndarray) -> np.ndarray:
     def half(points):
         out: list[np.ndarray] = []
         for p in points:
-            while len(out) >= 2 and np.cross(out[-1] - out[-2], p - out[-2]) <= 0:
+            while len(out) >= 2 and _cross2(out[-1] - out[-2], p - out[-2]) <= 0:
                 out.pop()
             out.append(p)
         return out

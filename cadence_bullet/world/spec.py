@@ -127,7 +127,7 @@ def validate_spec(data: dict, path: Path) -> WorldConfig:
         mat = obj.get("material")
         slots = _MATERIAL_SLOTS.get(kind)
         names = [mat] if slots is None else [(mat or {}).get(s) if isinstance(mat, dict) else None for s in slots]
-        for s, name in zip(slots or ("",), names):
+        for s, name in zip(slots or ("",), names, strict=True):
             if name not in MATERIALS:
                 _fail(path, f"{f}.material{'.' + s if s else ''}", f"unknown material {name!r}")
     return cfg

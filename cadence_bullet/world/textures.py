@@ -10,8 +10,8 @@ the material name, so the same world gives byte-identical images.
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import cv2
 import numpy as np

@@ -1,0 +1,30 @@
+"""python -m cadence_bullet.bench {world,render} [--json]"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m cadence_bullet.bench")
+    sub = parser.add_subparsers(dest="what", required=True)
+    for name, help_ in (("world", "generate and load the quick and paper worlds"),
+                        ("render", "RGB+depth views per second vs a naive one-body-per-object scene")):
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("--json", action="store_true", help="print one JSON object")
+        s.add_argument("--seed", type=int, default=7)
+    args = parser.parse_args(argv)
+    if args.what == "world":
+        from cadence_bullet.bench.world import run
+    else:
+        from cadence_bullet.bench.render import run
+    result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
+    if args.json:
+        print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

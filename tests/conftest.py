@@ -1,0 +1,37 @@
+"""Shared fixtures: tiny worlds generated once per test session (headless, seconds)."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+from cadence_bullet.config import apply_overrides, get_preset  # noqa: E402
+from cadence_bullet.world.build import generate_world  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def tiny_cfg():
+    return get_preset("tiny")
+
+
+@pytest.fixture(scope="session")
+def tiny_world(tmp_path_factory, tiny_cfg) -> Path:
+    """The tiny preset's world, seed 7, in a temporary folder."""
+    out = tmp_path_factory.mktemp("worlds") / "tiny-7"
+    generate_world(tiny_cfg.world, 7, "tiny", out)
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_world_fine(tmp_path_factory, tiny_cfg) -> Path:
+    """The tiny world on a 1 m grid: 48 x 48 = 2,304 cells for the ray-agreement test."""
+    out = tmp_path_factory.mktemp("worlds") / "tiny-7-fine"
+    generate_world(apply_overrides(tiny_cfg.world, {"grid_res_m": 1.0}), 7, "tiny", out)
+    return out

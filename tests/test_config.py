@@ -1,0 +1,56 @@
+import pytest
+
+from cadence_bullet.config import PRESETS, apply_overrides, get_preset, load_config
+from cadence_bullet.errors import ConfigError
+
+
+def test_presets_have_the_issue_sizes():
+    assert get_preset("tiny").world.size_m == 48
+    assert get_preset("quick").world.size_m == 160 and get_preset("quick").world.grid_res_m == 2
+    paper = get_preset("paper")
+    assert paper.world.size_m == 480 and paper.world.grid_res_m == 1
+    assert (paper.camera.width_px, paper.camera.height_px, paper.camera.hfov_deg) == (256, 144, 90)
+    assert len(paper.drone.move_magnitudes_m) == 6 and len(get_preset("quick").drone.move_magnitudes_m) == 5
+    assert all(p.world.flight_alt_m == 4.0 for p in PRESETS.values())
+
+
+def test_unknown_preset_names_the_known_ones():
+    with pytest.raises(ConfigError, match="unknown preset 'huge'.*tiny, quick, paper"):
+        get_preset("huge")
+
+
+def test_yaml_overrides_apply_and_coerce(tmp_path):
+    f = tmp_path / "o.yaml"
+    f.write_text("world:\n  size_m: 96\ncamera:\n  width_px: 128\ndrone:\n  move_magnitudes_m: [2, 4]\n")
+    cfg = load_config("quick", f)
+    assert cfg.world.size_m == 96.0 and cfg.camera.width_px == 128
+    assert cfg.drone.move_magnitudes_m == (2.0, 4.0)
+    assert get_preset("quick").world.size_m == 160  # presets are not mutated
+
+
+def test_unknown_key_is_named(tmp_path):
+    f = tmp_path / "o.yaml"
+    f.write_text("world:\n  sizem: 96\n")
+    with pytest.raises(ConfigError, match=r"o.yaml: unknown config key 'world.sizem'"):
+        load_config("quick", f)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"world": {"size_m": "big"}}, "world.size_m: expected a number"),
+    ({"world": {"size_m": 161.0}}, "multiple of grid_res_m"),
+    ({"camera": {"depth_kind": "radial"}}, "camera.depth_kind"),
+    ({"camera": {"width_px": 2.5}}, "camera.width_px: expected an integer"),
+    ({"world": 3}, "world: expected a mapping"),
+])
+def test_bad_values_are_rejected(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        apply_overrides(get_preset("quick"), overrides)
+
+
+def test_bad_yaml_is_one_clear_error(tmp_path):
+    f = tmp_path / "o.yaml"
+    f.write_text("world: [unclosed\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config("quick", f)
+    with pytest.raises(ConfigError, match="config file not found"):
+        load_config("quick", tmp_path / "missing.yaml")
