@@ -132,8 +132,12 @@ class DroneConfig:
 
     move_magnitudes_m: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0)
     """Magnitudes of strafe-right, strafe-left and forward moves, metres (multiples of the grid)."""
-    collision_threshold_m: float = 1.0
-    """A move stops before a step whose path comes closer than this to a surface, metres."""
+    collision_threshold_m: float = 1.55
+    """A step is refused when it would end closer than this to a surface ahead, metres. At
+    grid_res_m / 2 + safety_margin_m (+5 cm for the rays' sampling), live (ray) motion stops where
+    motion on the occupancy grid does."""
+    body_half_width_m: float = 1.55
+    """Half the width swept by the distance sensor's ray bundle, metres (same rule as above)."""
     range_max_m: float = 10.0
     """Maximum range of the distance sensor, metres."""
     gps_noise_std_m: float = 0.0
@@ -146,6 +150,7 @@ class DroneConfig:
         _check(all(m > 0 for m in self.move_magnitudes_m), "drone.move_magnitudes_m must be > 0")
         _check(self.collision_threshold_m >= 0, "drone.collision_threshold_m must be >= 0")
         _check(self.range_max_m > 0, "drone.range_max_m must be > 0")
+        _check(self.body_half_width_m >= 0, "drone.body_half_width_m must be >= 0")
         _check(self.gps_noise_std_m >= 0 and self.yaw_noise_std_deg >= 0, "drone noise std must be >= 0")
 
 
@@ -196,6 +201,12 @@ class Preset:
     drone: DroneConfig = field(default_factory=DroneConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
 
+    def __post_init__(self) -> None:
+        for m in self.drone.move_magnitudes_m:
+            steps = m / self.world.grid_res_m
+            _check(abs(steps - round(steps)) < 1e-9 and steps >= 1,
+                   f"drone.move_magnitudes_m: {m} is not a multiple of world.grid_res_m {self.world.grid_res_m}")
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
@@ -220,7 +231,8 @@ PRESETS: dict[str, Preset] = {
         name="paper",
         world=WorldConfig(size_m=480.0, grid_res_m=1.0, tile_m=80.0),
         camera=CameraConfig(width_px=256, height_px=144),
-        drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0)),
+        drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.05,
+                          body_half_width_m=1.05),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

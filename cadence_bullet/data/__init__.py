@@ -1,0 +1,1 @@
+"""Offline data: RGB-D collection and its torch Dataset (later: observation cache, A* paths)."""

@@ -1,0 +1,243 @@
+"""RGB-D collection: render RGB and metric depth at random free poses into a sharded data set.
+
+Folder layout::
+
+    collect.json                 what was asked (world, seed, camera, collect config): resume key
+    split.npy                    (n,) int8 split of every sample: 0 train, 1 val, 2 test
+    shards/shard_00000.rgb.npy   (count, H, W, 3) uint8
+    shards/shard_00000.depth.npy (count, H, W) uint16 centimetres (lossless to 1 cm)
+    shards/shard_00000.pose.npy  (count, 5) float32 rows of x, y, z (m), yaw, pitch (deg)
+    shards/shard_00000.json      checksums of the three arrays, written last: the shard is done
+    manifest.json                world, camera, counts, checksums, splits (written at the end)
+    preview.png                  RGB and colourised depth of a few samples
+
+Sample ``i`` depends only on (seed, i), so the files are identical whatever the number of
+workers, and a killed run resumes by verifying finished shards and redoing the rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing as mp
+from pathlib import Path
+
+import numpy as np
+
+from cadence_bullet.config import CameraConfig, CollectConfig, Preset
+from cadence_bullet.errors import DatasetError, PoseError
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from cadence_bullet.world.occupancy import QUADRANTS, quadrant_of
+
+SCHEMA_VERSION = 1
+SPLITS = ("train", "val", "test")
+ARRAYS = ("rgb", "depth", "pose")
+
+
+def sample_pose(i: int, seed: int, occupied: np.ndarray, size_m: float, alt_m: float,
+                cfg: CollectConfig, max_tries: int = 10000) -> np.ndarray:
+    """(5,) float64 pose (x, y, z, yaw_deg, pitch_deg) of sample ``i``, in a free cell."""
+    rng = np.random.default_rng([seed, i])
+    n = occupied.shape[0]
+    half = size_m / 2
+    for _ in range(max_tries):
+        x, y = rng.uniform(-half, half, 2)
+        ix, iy = min(int((x + half) / size_m * n), n - 1), min(int((y + half) / size_m * n), n - 1)
+        if not occupied[ix, iy]:
+            break
+    else:
+        raise PoseError(f"no free cell found for sample {i} in {max_tries} tries (is the map all obstacles?)")
+    yaw = rng.uniform(0.0, 360.0) if cfg.yaw_mode == "continuous" else 90.0 * rng.integers(4)
+    z = alt_m + rng.uniform(-cfg.alt_jitter_m, cfg.alt_jitter_m)
+    pitch = rng.uniform(-cfg.pitch_jitter_deg, cfg.pitch_jitter_deg)
+    return np.array([x, y, z, yaw, pitch])
+
+
+def assign_splits(poses_xy: np.ndarray, cfg: CollectConfig, seed: int) -> np.ndarray:
+    """(n,) int8 split index per sample (0 train, 1 val, 2 test).
+
+    'random': a seeded permutation cut by the configured fractions (the paper's 40/10/50).
+    'quadrant': train quadrants -> train; the hold-out quadrant -> val and test, alternately.
+    """
+    n = len(poses_xy)
+    split = np.empty(n, np.int8)
+    if cfg.split_mode == "random":
+        perm = np.random.default_rng([seed, 1]).permutation(n)
+        n_train = int(round(cfg.train_fraction * n))
+        n_val = int(round(cfg.val_fraction * n))
+        split[perm[:n_train]] = 0
+        split[perm[n_train:n_train + n_val]] = 1
+        split[perm[n_train + n_val:]] = 2
+    else:
+        hold = quadrant_of(poses_xy[:, 0], poses_xy[:, 1]) == QUADRANTS.index("NW")
+        split[~hold] = 0
+        idx = np.flatnonzero(hold)
+        split[idx[0::2]] = 1
+        split[idx[1::2]] = 2
+    return split
+
+
+# -- rendering (runs in worker processes) -------------------------------------------------
+_worker: dict = {}
+
+
+def _init_worker(world_dir: str, camera_cfg: dict) -> None:
+    from cadence_bullet.sim.camera import Camera
+    from cadence_bullet.sim.scene import connect, load_world
+
+    cam = CameraConfig(**camera_cfg)
+    scene = load_world(world_dir, client=connect(egl=cam.renderer == "egl"), collision=False)
+    _worker["camera"] = Camera(scene.client, cam)
+
+
+def _render_shard(job: tuple[int, str, np.ndarray]) -> tuple[int, int]:
+    """Render one shard's poses and write its files; returns (shard index, samples)."""
+    k, shard_dir, poses = job
+    cam = _worker["camera"]
+    h, w = cam.cfg.height_px, cam.cfg.width_px
+    rgb = np.empty((len(poses), h, w, 3), np.uint8)
+    depth = np.empty((len(poses), h, w), np.uint16)
+    for j, (x, y, z, yaw, pitch) in enumerate(poses):
+        rgb[j], d = cam.render(x, y, z, yaw, pitch)
+        depth[j] = np.round(d * 100.0).astype(np.uint16)
+    write_shard(Path(shard_dir), k, {"rgb": rgb, "depth": depth, "pose": poses.astype(np.float32)})
+    return k, len(poses)
+
+
+def _npy_bytes(a: np.ndarray) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(a), allow_pickle=False)
+    return buf.getvalue()
+
+
+def shard_name(k: int) -> str:
+    return f"shard_{k:05d}"
+
+
+def write_shard(shard_dir: Path, k: int, arrays: dict[str, np.ndarray]) -> None:
+    """Write the arrays, then the checksum sidecar that marks the shard as complete."""
+    sums = {}
+    for name in ARRAYS:
+        data = _npy_bytes(arrays[name])
+        atomic_write_bytes(shard_dir / f"{shard_name(k)}.{name}.npy", data)
+        sums[name] = sha256_bytes(data)
+    atomic_write_json(shard_dir / f"{shard_name(k)}.json", {"count": len(arrays["pose"]), "sha256": sums})
+
+
+def shard_is_complete(shard_dir: Path, k: int, count: int) -> bool:
+    """True when the shard's sidecar exists and every array matches its checksum."""
+    side = shard_dir / f"{shard_name(k)}.json"
+    try:
+        meta = json.loads(side.read_text())
+        return meta["count"] == count and all(
+            sha256_file(shard_dir / f"{shard_name(k)}.{a}.npy") == meta["sha256"][a] for a in ARRAYS)
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+# -- the stage ------------------------------------------------------------------------------
+def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int, progress: bool = True) -> dict:
+    """Collect ``cfg.collect.n_samples`` RGB-D pairs from ``world_dir`` into ``out`` (resumable).
+
+    Returns:
+        a summary: n_samples, n_shards, rendered (samples rendered by this call), splits.
+
+    Raises:
+        WorldSpecError: the world folder is missing or malformed.
+        DatasetError: ``out`` holds a data set made with other settings.
+    """
+    from cadence_bullet.world.spec import validate_world_dir
+
+    world_dir, out = Path(world_dir), Path(out)
+    world, wcfg = validate_world_dir(world_dir)
+    with np.load(world_dir / world["occupancy"]["file"]) as z:
+        occupied = z["occupied"]
+    cc = cfg.collect
+    request = {
+        "schema_version": SCHEMA_VERSION,
+        "world": {"dir": str(world_dir), "seed": world["seed"], "preset": world["preset"],
+                  "world_json_sha256": sha256_file(world_dir / "world.json")},
+        "seed": int(seed),
+        "camera": dataclasses.asdict(cfg.camera),
+        "collect": {k: v for k, v in dataclasses.asdict(cc).items() if k != "workers"},
+    }
+    _check_or_write_request(out, request)
+
+    poses = np.stack([sample_pose(i, seed, occupied, wcfg.size_m, wcfg.flight_alt_m, cc)
+                      for i in range(cc.n_samples)])
+    split = assign_splits(poses[:, :2], cc, seed)
+    if not (out / "split.npy").is_file() or not np.array_equal(np.load(out / "split.npy"), split):
+        atomic_write_bytes(out / "split.npy", _npy_bytes(split))
+    shard_dir = out / "shards"
+    shard_dir.mkdir(parents=True, exist_ok=True)
+    for stale in shard_dir.glob(".shard_*.tmp"):  # half-written by a killed run, never renamed
+        stale.unlink()
+    n_shards = -(-cc.n_samples // cc.shard_size)
+    bounds = [(k * cc.shard_size, min(cc.n_samples, (k + 1) * cc.shard_size)) for k in range(n_shards)]
+    todo = [k for k, (a, b) in enumerate(bounds) if not shard_is_complete(shard_dir, k, b - a)]
+    jobs = [(k, str(shard_dir), poses[bounds[k][0]:bounds[k][1]]) for k in todo]
+    rendered = _run_jobs(jobs, str(world_dir), dataclasses.asdict(cfg.camera), cc.workers, progress,
+                         total=cc.n_samples, done=cc.n_samples - sum(len(j[2]) for j in jobs))
+
+    shards = []
+    for k, (a, b) in enumerate(bounds):
+        meta = json.loads((shard_dir / f"{shard_name(k)}.json").read_text())
+        shards.append({"index": k, "start": a, "count": b - a,
+                       "files": {n: f"shards/{shard_name(k)}.{n}.npy" for n in ARRAYS}, "sha256": meta["sha256"]})
+    counts = {s: int((split == i).sum()) for i, s in enumerate(SPLITS)}
+    manifest = {**request, "kind": "rgbd", "n_samples": cc.n_samples, "n_shards": n_shards,
+                "image": {"height_px": cfg.camera.height_px, "width_px": cfg.camera.width_px},
+                "depth": {"dtype": "uint16", "unit": "cm", "kind": cfg.camera.depth_kind,
+                          "min_m": cfg.camera.min_range_m, "max_m": cfg.camera.max_range_m},
+                "pose_columns": ["x_m", "y_m", "z_m", "yaw_deg", "pitch_deg"],
+                "splits": {"mode": cc.split_mode, "file": "split.npy", "counts": counts,
+                           "fractions": {"train": cc.train_fraction, "val": cc.val_fraction}},
+                "shards": shards}
+    atomic_write_json(out / "manifest.json", manifest)
+    if not (out / "preview.png").is_file():
+        from cadence_bullet.data.preview import write_preview
+
+        write_preview(out)
+    return {"n_samples": cc.n_samples, "n_shards": n_shards, "rendered": rendered, "splits": counts}
+
+
+def _check_or_write_request(out: Path, request: dict) -> None:
+    path = out / "collect.json"
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except ValueError:
+            old = None
+        if old is not None and old != json.loads(json.dumps(request)):
+            diff = sorted(k for k in request if old.get(k) != json.loads(json.dumps(request[k])))
+            raise DatasetError(f"{out}: holds a data set made with other settings ({', '.join(diff)} differ); "
+                               "choose another --out or delete the folder")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, request)
+
+
+def _run_jobs(jobs: list, world_dir: str, camera_cfg: dict, workers: int, progress: bool,
+              total: int, done: int) -> int:
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, initial=done, unit="view", desc="collect", disable=not progress)
+    rendered = 0
+    try:
+        if workers <= 1 or len(jobs) <= 1:
+            if jobs:
+                _init_worker(world_dir, camera_cfg)
+            for job in jobs:
+                _, n = _render_shard(job)
+                rendered += n
+                bar.update(n)
+        else:
+            ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no PyBullet state is inherited
+            with ctx.Pool(min(workers, len(jobs)), initializer=_init_worker, initargs=(world_dir, camera_cfg)) as pool:
+                for _, n in pool.imap_unordered(_render_shard, jobs):
+                    rendered += n
+                    bar.update(n)
+    finally:
+        bar.close()
+    return rendered

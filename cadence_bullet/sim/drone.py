@@ -1,0 +1,151 @@
+"""The kinematic drone of the paper: grid positions, four headings, discrete moves with avoidance.
+
+The drone sits on a cell centre of the flight grid at the world's flight altitude, facing one of
+the headings 0, 90, 180, 270 degrees (0 faces +x, counter-clockwise positive). Actions, in index
+order: rotate clockwise 90, rotate counter-clockwise 90, then strafe right, strafe left and
+forward with each configured magnitude (20 actions for {1, 2, 4, 8, 16, 32} m). A move runs in
+steps of one cell; before each step the distance sensor looks along the move and the move stops
+short of a surface that the step would bring closer than ``collision_threshold_m``, or of the
+map edge. Collisions never happen and never end anything.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from cadence_bullet.config import DroneConfig
+from cadence_bullet.errors import PoseError
+from cadence_bullet.sim.range_sensor import RangeSensor
+from cadence_bullet.sim.scene import Scene
+
+HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
+HEADING_STEP = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offset of one step forward, per heading
+ActionKind = Literal["rotate_cw", "rotate_ccw", "strafe_right", "strafe_left", "forward"]
+
+
+@dataclass(frozen=True)
+class Action:
+    kind: ActionKind
+    magnitude_m: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return self.kind if self.kind.startswith("rotate") else f"{self.kind}_{self.magnitude_m:g}m"
+
+
+def action_set(magnitudes_m: tuple[float, ...]) -> tuple[Action, ...]:
+    """The discrete actions in index order (see the module docstring)."""
+    moves = tuple(Action(k, float(m)) for k in ("strafe_right", "strafe_left", "forward") for m in magnitudes_m)
+    return (Action("rotate_cw"), Action("rotate_ccw")) + moves
+
+
+def move_heading(heading: int, kind: ActionKind) -> int:
+    """Heading index of the direction a move goes in (right is clockwise of the heading)."""
+    return {"forward": heading, "strafe_right": (heading - 1) % 4, "strafe_left": (heading + 1) % 4}[kind]
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one action did."""
+
+    action: Action
+    ix: int
+    iy: int
+    heading: int
+    distance_m: float
+    """Distance actually travelled, metres."""
+    avoidance_triggered: bool
+    """True when the move stopped short of its magnitude."""
+    stopped_by: Literal["obstacle", "edge"] | None
+
+
+class KinematicDrone:
+    """A drone flying on a scene's grid with live (ray-tested) collision avoidance.
+
+    Args:
+        scene: the loaded world (its occupancy grid validates placements).
+        cfg: drone configuration (moves, collision threshold, sensor range and width).
+    """
+
+    def __init__(self, scene: Scene, cfg: DroneConfig):
+        self.scene = scene
+        self.cfg = cfg
+        self.res = scene.cfg.grid_res_m
+        self.alt = scene.cfg.flight_alt_m
+        self.n = scene.cfg.grid_cells
+        self.actions = action_set(cfg.move_magnitudes_m)
+        if cfg.range_max_m < self.res + cfg.collision_threshold_m:
+            raise PoseError(f"drone.range_max_m {cfg.range_max_m} must reach one step plus the collision threshold "
+                            f"({self.res + cfg.collision_threshold_m} m)")
+        self.sensor = RangeSensor(scene.client, cfg.range_max_m, cfg.body_half_width_m, scene.cfg.vertical_margin_m)
+        self.ix = self.iy = self.heading = -1
+
+    # -- placement ----------------------------------------------------------------------
+    def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
+        x0 = -self.scene.cfg.size_m / 2
+        return x0 + (ix + 0.5) * self.res, x0 + (iy + 0.5) * self.res
+
+    def cell_of(self, x: float, y: float) -> tuple[int, int]:
+        x0 = -self.scene.cfg.size_m / 2
+        return int(np.floor((x - x0) / self.res)), int(np.floor((y - x0) / self.res))
+
+    def place(self, ix: int, iy: int, heading: int) -> None:
+        """Put the drone on cell (ix, iy) facing heading index 0..3.
+
+        Raises:
+            PoseError: the cell is outside the map or occupied, or the heading is not 0..3.
+        """
+        if not (0 <= ix < self.n and 0 <= iy < self.n):
+            raise PoseError(f"cell ({ix}, {iy}) is outside the {self.n} x {self.n} grid")
+        if heading not in (0, 1, 2, 3):
+            raise PoseError(f"heading index {heading} is not one of 0, 1, 2, 3 (0, 90, 180, 270 degrees)")
+        if self.scene.grids["occupied"][ix, iy]:
+            x, y = self.cell_centre(ix, iy)
+            raise PoseError(f"cell ({ix}, {iy}) at ({x:g}, {y:g}) m is inside or too close to an obstacle")
+        self.ix, self.iy, self.heading = int(ix), int(iy), int(heading)
+
+    def place_at(self, x: float, y: float, yaw_deg: float) -> None:
+        """Put the drone on the cell containing (x, y) metres, facing yaw_deg (a multiple of 90)."""
+        half = self.scene.cfg.size_m / 2
+        if not (-half <= x < half and -half <= y < half):
+            raise PoseError(f"position ({x:g}, {y:g}) m is outside the map bounds [-{half:g}, {half:g})")
+        h = (yaw_deg % 360.0) / 90.0
+        if abs(h - round(h)) > 1e-6:
+            raise PoseError(f"yaw {yaw_deg} deg is not one of 0, 90, 180, 270")
+        self.place(*self.cell_of(x, y), int(round(h)) % 4)
+
+    @property
+    def pose(self) -> tuple[float, float, float, float]:
+        """(x, y, z, yaw_deg) of the drone, metres and degrees."""
+        x, y = self.cell_centre(self.ix, self.iy)
+        return x, y, self.alt, HEADINGS_DEG[self.heading]
+
+    # -- motion ------------------------------------------------------------------------
+    def step(self, action: int | Action) -> StepResult:
+        """Execute one action (an index into ``self.actions`` or an Action)."""
+        if self.heading < 0:
+            raise PoseError("place the drone before stepping it")
+        a = self.actions[action] if isinstance(action, (int, np.integer)) else action
+        if a.kind == "rotate_cw" or a.kind == "rotate_ccw":
+            self.heading = (self.heading + (-1 if a.kind == "rotate_cw" else 1)) % 4
+            return StepResult(a, self.ix, self.iy, self.heading, 0.0, False, None)
+        h = move_heading(self.heading, a.kind)
+        dx, dy = HEADING_STEP[h]
+        steps = int(round(a.magnitude_m / self.res))
+        done, stopped = 0, None
+        for _ in range(steps):
+            nx, ny = self.ix + dx, self.iy + dy
+            if not (0 <= nx < self.n and 0 <= ny < self.n):
+                stopped = "edge"
+                break
+            x, y = self.cell_centre(self.ix, self.iy)
+            ahead = self.sensor.measure(np.array([[x, y, self.alt, HEADINGS_DEG[h]]]), ("forward",))[0, 0]
+            if ahead - self.res < self.cfg.collision_threshold_m:
+                stopped = "obstacle"
+                break
+            self.ix, self.iy = nx, ny
+            done += 1
+        return StepResult(a, self.ix, self.iy, self.heading, done * self.res, stopped is not None, stopped)

@@ -1,0 +1,123 @@
+"""RGB-D collection: determinism across workers, resume after SIGKILL, splits, loader, bad input."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from cadence_bullet.cli import main
+from cadence_bullet.config import apply_overrides, get_preset
+from cadence_bullet.data.collect import collect_rgbd
+from cadence_bullet.data.dataset import RGBDDataset
+from cadence_bullet.errors import DatasetError
+
+from ..conftest import REPO
+
+
+def _cfg(**collect):
+    return apply_overrides(get_preset("tiny"), {"collect": collect})
+
+
+def _files(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tiny_world, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "tiny"
+    collect_rgbd(tiny_world, out, _cfg(n_samples=40, shard_size=16), seed=3, progress=False)
+    return out
+
+
+def test_manifest_shards_and_preview(tiny_dataset):
+    m = json.loads((tiny_dataset / "manifest.json").read_text())
+    assert m["n_samples"] == 40 and m["n_shards"] == 3 and [s["count"] for s in m["shards"]] == [16, 16, 8]
+    assert m["splits"]["counts"] == {"train": 16, "val": 4, "test": 20}  # the paper's 40 / 10 / 50
+    assert m["depth"] == {"dtype": "uint16", "unit": "cm", "kind": "perspective", "min_m": 1.0, "max_m": 255.0}
+    rgb = np.load(tiny_dataset / m["shards"][0]["files"]["rgb"])
+    depth = np.load(tiny_dataset / m["shards"][0]["files"]["depth"])
+    pose = np.load(tiny_dataset / m["shards"][0]["files"]["pose"])
+    assert rgb.shape == (16, 36, 64, 3) and rgb.dtype == np.uint8
+    assert depth.dtype == np.uint16 and 100 <= depth.min() and depth.max() <= 25500
+    assert pose.shape == (16, 5) and (np.abs(pose[:, :2]) < 24).all()
+    assert (tiny_dataset / "preview.png").stat().st_size > 1000
+
+
+def test_output_is_identical_whatever_the_number_of_workers(tiny_world, tiny_dataset, tmp_path):
+    out = tmp_path / "w2"
+    collect_rgbd(tiny_world, out, _cfg(n_samples=40, shard_size=16, workers=2), seed=3, progress=False)
+    assert _files(out) == _files(tiny_dataset)
+
+
+def test_rerun_verifies_and_redoes_only_corrupt_shards(tiny_world, tiny_dataset, tmp_path):
+    import shutil
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_dataset, out)
+    summary = collect_rgbd(tiny_world, out, _cfg(n_samples=40, shard_size=16), seed=3, progress=False)
+    assert summary["rendered"] == 0
+    (out / "shards" / "shard_00001.depth.npy").write_bytes(b"garbage")
+    summary = collect_rgbd(tiny_world, out, _cfg(n_samples=40, shard_size=16), seed=3, progress=False)
+    assert summary["rendered"] == 16
+    assert _files(out) == _files(tiny_dataset)
+
+
+def test_other_settings_over_an_existing_dataset_are_refused(tiny_world, tiny_dataset):
+    with pytest.raises(DatasetError, match="other settings .*seed"):
+        collect_rgbd(tiny_world, tiny_dataset, _cfg(n_samples=40, shard_size=16), seed=4, progress=False)
+
+
+def test_quadrant_split_holds_out_the_top_left(tiny_world, tmp_path):
+    out = tmp_path / "q"
+    collect_rgbd(tiny_world, out, _cfg(n_samples=40, shard_size=40, split_mode="quadrant"), seed=3, progress=False)
+    split = np.load(out / "split.npy")
+    pose = np.load(out / "shards" / "shard_00000.pose.npy")
+    hold = (pose[:, 0] < 0) & (pose[:, 1] >= 0)
+    assert (split[~hold] == 0).all() and set(split[hold]) == {1, 2}
+
+
+def test_dataset_loader(tiny_dataset):
+    train, test = RGBDDataset(tiny_dataset, "train"), RGBDDataset(tiny_dataset, "test")
+    assert len(train) == 16 and len(test) == 20 and len(RGBDDataset(tiny_dataset, "all")) == 40
+    item = train[3]
+    assert item["rgb"].shape == (3, 36, 64) and str(item["rgb"].dtype) == "torch.uint8"
+    assert item["depth"].shape == (1, 36, 64) and 1.0 <= float(item["depth"].min())
+    assert float(item["depth"].max()) <= 255.0
+    split = np.load(tiny_dataset / "split.npy")
+    assert all(split[train[k]["index"]] == 0 for k in range(len(train)))
+    with pytest.raises(DatasetError, match="split 'dev'"):
+        RGBDDataset(tiny_dataset, "dev")
+    with pytest.raises(DatasetError, match="manifest.json: missing"):
+        RGBDDataset(tiny_dataset / "nope")
+
+
+def test_missing_world_is_one_error_line(tmp_path, capsys):
+    assert main(["collect", "--preset", "tiny", "--world", str(tmp_path / "nowhere"), "--out",
+                 str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a world folder" in err[0]
+
+
+@pytest.mark.slow
+def test_resume_after_sigkill_gives_the_same_files(tiny_world, tmp_path):
+    args = [sys.executable, str(REPO / "scripts" / "collect_rgbd.py"), "--preset", "tiny", "--world",
+            str(tiny_world), "--n", "480", "--seed", "5", "--quiet"]
+    ref, out = tmp_path / "ref", tmp_path / "killed"
+    subprocess.run([*args, "--out", str(ref)], check=True, capture_output=True)
+    proc = subprocess.Popen([*args, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list((out / "shards").glob("*.json"))) < 3:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done = len(list((out / "shards").glob("*.json")))
+    assert 3 <= done < 30, "the kill must land mid-run"
+    assert not (out / "manifest.json").exists()
+    subprocess.run([*args, "--out", str(out)], check=True, capture_output=True)
+    assert _files(out) == _files(ref)

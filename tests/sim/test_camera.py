@@ -1,0 +1,92 @@
+"""Depth is metrically right: a wall and a box at known distances, planar and perspective."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from cadence_bullet.config import CameraConfig
+from cadence_bullet.errors import RendererError
+from cadence_bullet.sim.camera import Camera, ray_length_factor
+from cadence_bullet.sim.scene import connect
+
+
+def _box(client, centre, half, rgba=(0.8, 0.3, 0.2, 1)):
+    vs = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=rgba, physicsClientId=client)
+    return p.createMultiBody(0, -1, vs, centre, physicsClientId=client)
+
+
+@pytest.fixture
+def wall_scene():
+    """A 200 m wide wall whose face is the plane x = 10 m, a box whose face is at x = 6 m."""
+    c = connect()
+    _box(c, [10.5, 0, 0], [0.5, 100, 100])
+    _box(c, [6.5, -3.0, 4.0], [0.5, 1.0, 1.0], rgba=(0.1, 0.4, 0.9, 1))
+    yield c
+    p.disconnect(c)
+
+
+@pytest.mark.parametrize("kind", ["planar", "perspective"])
+def test_wall_and_box_depth_within_one_percent(wall_scene, kind):
+    cfg = CameraConfig(width_px=128, height_px=72, depth_kind=kind)
+    rgb, depth = Camera(wall_scene, cfg).render(0.0, 0.0, 4.0, 0.0)
+    assert rgb.shape == (72, 128, 3) and rgb.dtype == np.uint8
+    assert depth.shape == (72, 128) and depth.dtype == np.float32
+    fx = 64 / math.tan(math.radians(45))
+    u = (np.arange(128) + 0.5 - 64) / fx
+    v = (np.arange(72) + 0.5 - 36) / fx
+    factor = np.sqrt(1 + u[None] ** 2 + v[:, None] ** 2) if kind == "perspective" else np.ones((72, 128))
+    box_px = rgb[:, :, 2].astype(int) > rgb[:, :, 0]  # the blue box (the wall is red)
+    assert box_px.sum() > 50
+    # where each pixel's ray meets the planes x = 6 and x = 7 (camera looks along +x from z = 4)
+    y6, z6 = -6 * u[None, :] + 0 * v[:, None], 4 - 6 * v[:, None] + 0 * u[None, :]
+    y7, z7 = -7 * u[None, :] + 0 * v[:, None], 4 - 7 * v[:, None] + 0 * u[None, :]
+    front = (y6 > -3.9) & (y6 < -2.1) & (z6 > 3.1) & (z6 < 4.9)
+    clear = lambda y, z: (y < -4.1) | (y > -1.9) | (z < 2.9) | (z > 5.1)  # noqa: E731
+    wall = clear(y6, z6) & clear(y7, z7)
+    assert front.sum() > 20 and box_px[front].all() and not box_px[wall].any()
+    assert np.allclose(depth[front], (6.0 * factor)[front], rtol=0.01)
+    assert np.allclose(depth[wall], (10.0 * factor)[wall], rtol=0.01)
+
+
+def test_rgb_and_depth_align_pixel_for_pixel(wall_scene):
+    rgb, depth = Camera(wall_scene, CameraConfig(width_px=96, height_px=54)).render(0.0, 0.0, 4.0, 0.0)
+    box_px = rgb[:, :, 2].astype(int) > rgb[:, :, 0]
+    near = depth < 8.0  # box at 6 m (at most 6 * 1.73 m along the ray at the image corner)
+    assert np.array_equal(box_px, near)
+
+
+def test_sky_is_max_range_and_values_are_clipped():
+    c = connect()
+    _box(c, [0.5, 0, 4.0], [0.2, 0.2, 0.2])  # 0.3 m in front: closer than min_range
+    cfg = CameraConfig(width_px=64, height_px=36, min_range_m=1.0, max_range_m=255.0)
+    _, depth = Camera(c, cfg).render(0.0, 0.0, 4.0, 0.0)
+    assert depth.max() == 255.0 and depth.min() == 1.0
+    assert (depth == 255.0).mean() > 0.3  # the sky and beyond
+    p.disconnect(c)
+
+
+def test_pitch_and_yaw_point_the_camera(wall_scene):
+    cam = Camera(wall_scene, CameraConfig(width_px=64, height_px=36, depth_kind="planar"))
+    _, ahead = cam.render(0.0, 0.0, 4.0, 0.0)
+    _, behind = cam.render(0.0, 0.0, 4.0, 180.0)
+    assert ahead.max() < 20 and (behind == 255.0).all()
+    _, up = cam.render(0.0, 0.0, 4.0, 0.0, pitch_deg=30.0)
+    # planar depth at the image centre is the distance along the pitched axis: 10 m / cos(30 deg)
+    assert np.isclose(up[17:19, 31:33].mean(), 10.0 / math.cos(math.radians(30)), rtol=0.01)
+
+
+def test_ray_length_factor_is_one_at_the_centre_and_grows_outwards():
+    f = ray_length_factor(dataclasses.replace(CameraConfig(), width_px=256, height_px=144))
+    assert f.shape == (144, 256) and f.min() >= 1.0 and f.min() < 1.0001
+    assert np.isclose(f[72, 0], math.sqrt(1 + (127.5 / 128) ** 2), rtol=1e-3)
+
+
+def test_egl_where_it_cannot_load_is_a_clear_error(monkeypatch):
+    import pkgutil
+
+    monkeypatch.setattr(pkgutil, "get_loader", lambda name: None)
+    with pytest.raises(RendererError, match="EGL plugin could not be loaded"):
+        connect(egl=True)
