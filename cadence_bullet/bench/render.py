@@ -12,9 +12,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from cadence_bullet.config import CameraConfig, get_preset
+from cadence_bullet.sim._bullet import pybullet as p
 from cadence_bullet.sim.camera import Camera
 from cadence_bullet.sim.range_sensor import RangeSensor
 from cadence_bullet.sim.scene import connect, load_world

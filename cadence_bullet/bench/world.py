@@ -6,9 +6,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import pybullet as p
-
 from cadence_bullet.config import get_preset
+from cadence_bullet.sim._bullet import pybullet as p
 from cadence_bullet.sim.scene import load_world
 from cadence_bullet.world.build import generate_world
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pybullet as p
 
 from cadence_bullet.config import CameraConfig
+from cadence_bullet.sim._bullet import pybullet as p
 
 # a fixed sun: from the south-east, 50 degrees up; soft ambient so that shadowed sides keep texture
 LIGHT = {"lightDirection": [0.5, -0.6, 0.9], "lightColor": [1.0, 1.0, 0.97],

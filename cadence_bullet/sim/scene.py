@@ -9,10 +9,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 
 from cadence_bullet.config import WorldConfig
 from cadence_bullet.errors import WorldSpecError
+from cadence_bullet.sim._bullet import pybullet as p
 from cadence_bullet.world.geometry import object_geometry
 from cadence_bullet.world.spec import validate_world_dir
 

@@ -48,7 +48,8 @@ def build_world_files(cfg: WorldConfig, seed: int, preset: str, with_map: bool =
     groups = group_by_tile(visuals, half, cfg.tile_m)
     # load order = draw order: occluders first, so that ground pixels behind them fail the depth
     # test before TinyRenderer shades them (about 7% faster renders)
-    for (material, tx, ty), tris in sorted(groups.items(), key=lambda kv: (kv[0][0] in GROUND_MATERIALS, kv[0])):
+    draw_order = lambda kv: (kv[0][0] == "underlay", kv[0][0] in GROUND_MATERIALS, kv[0])  # noqa: E731
+    for (material, tx, ty), tris in sorted(groups.items(), key=draw_order):
         tri = np.concatenate(tris)
         rel = f"meshes/{material}_{tx}_{ty}.obj"
         files[rel] = obj_bytes(tri, material)

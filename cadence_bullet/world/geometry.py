@@ -244,4 +244,8 @@ def ground_geometry(half_m: float) -> list[Visual]:
     e, h = 3 * half_m, half_m
     piece = max(2 * FLAT_PIECE_M, e / 8)
     rings = [(-e, -e, e, -h), (-e, h, e, e), (-e, -h, -h, h), (h, -h, e, h)]
-    return [("grass", *flat_pieces(x0, y0, x1, y1, 0.0, piece_m=piece)) for x0, y0, x1, y1 in rings]
+    out = [("grass", *flat_pieces(x0, y0, x1, y1, 0.0, piece_m=piece)) for x0, y0, x1, y1 in rings]
+    # a coarse underlay just below the map fills the hairline cracks that TinyRenderer leaves where
+    # meshes meet; it is drawn last, so it is shaded only where such a crack lets it through
+    out.append(("underlay", *flat_pieces(-h, -h, h, h, -0.05, piece_m=max(2 * FLAT_PIECE_M, h / 4))))
+    return out

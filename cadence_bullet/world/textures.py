@@ -218,10 +218,12 @@ MATERIALS: dict[str, Material] = {
     "paint_green": Material(paint((40, 110, 60)), 4.5, 1.0),
     "car_glass": Material(glass, 2.5, 0.8),
     "rubber": Material(speckled((25, 25, 25), 0.1, 0.1), 1.0, 1.0),
+    "underlay": Material(speckled((85, 95, 70), 0.3, 0.3), 4.0, 4.0),
 }
 
 
-GROUND_MATERIALS = frozenset({"grass", "grass_park", "grass_field", "asphalt", "concrete", "gravel", "paint_marking"})
+GROUND_MATERIALS = frozenset({"grass", "grass_park", "grass_field", "asphalt", "concrete", "gravel", "paint_marking",
+                              "underlay"})
 """Materials of flat ground surfaces (drawn after everything that stands on them)."""
 
 

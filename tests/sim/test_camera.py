@@ -90,3 +90,15 @@ def test_egl_where_it_cannot_load_is_a_clear_error(monkeypatch):
     monkeypatch.setattr(pkgutil, "get_loader", lambda name: None)
     with pytest.raises(RendererError, match="EGL plugin could not be loaded"):
         connect(egl=True)
+
+
+def test_ground_has_no_holes(tiny_world):
+    """Where meshes meet, TinyRenderer leaves hairline cracks; the world's underlay must fill them."""
+    from cadence_bullet.bench.render import free_poses
+    from cadence_bullet.sim.scene import load_world
+
+    scene = load_world(tiny_world, collision=False)
+    cam = Camera(scene.client, CameraConfig(width_px=128, height_px=72, pitch_deg=-10.0))
+    for x, y, z, yaw in free_poses(scene.grids, scene.cfg.size_m, 40):
+        _, depth = cam.render(x, y, z, yaw)
+        assert (depth[40:] < 255.0).all(), (x, y, yaw)  # below the horizon there is always ground
