@@ -157,7 +157,7 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
     cc = cfg.collect
     request = {
         "schema_version": SCHEMA_VERSION,
-        "world": {"dir": str(world_dir), "seed": world["seed"], "preset": world["preset"],
+        "world": {"seed": world["seed"], "preset": world["preset"],
                   "world_json_sha256": sha256_file(world_dir / "world.json")},
         "seed": int(seed),
         "camera": dataclasses.asdict(cfg.camera),
@@ -187,7 +187,7 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
         shards.append({"index": k, "start": a, "count": b - a,
                        "files": {n: f"shards/{shard_name(k)}.{n}.npy" for n in ARRAYS}, "sha256": meta["sha256"]})
     counts = {s: int((split == i).sum()) for i, s in enumerate(SPLITS)}
-    manifest = {**request, "kind": "rgbd", "n_samples": cc.n_samples, "n_shards": n_shards,
+    manifest = {**request, "kind": "rgbd", "world_dir": str(world_dir), "n_samples": cc.n_samples, "n_shards": n_shards,
                 "image": {"height_px": cfg.camera.height_px, "width_px": cfg.camera.width_px},
                 "depth": {"dtype": "uint16", "unit": "cm", "kind": cfg.camera.depth_kind,
                           "min_m": cfg.camera.min_range_m, "max_m": cfg.camera.max_range_m},

@@ -40,13 +40,12 @@ def connect(egl: bool = False) -> int:
     """A new headless PyBullet client (DIRECT); with ``egl`` the EGL render plugin is loaded."""
     client = p.connect(p.DIRECT)
     if egl:
-        import pkgutil
+        import importlib.util
 
         from cadence_bullet.errors import RendererError
 
-        plugin = pkgutil.get_loader("eglRenderer")
-        path = plugin.get_filename() if plugin else None
-        pid = p.loadPlugin(path, "_eglRendererPlugin", physicsClientId=client) if path else -1
+        spec = importlib.util.find_spec("eglRenderer")
+        pid = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client) if spec and spec.origin else -1
         if pid < 0:
             p.disconnect(client)
             raise RendererError("renderer 'egl' requested but the EGL plugin could not be loaded on this "

@@ -85,9 +85,9 @@ def test_ray_length_factor_is_one_at_the_centre_and_grows_outwards():
 
 
 def test_egl_where_it_cannot_load_is_a_clear_error(monkeypatch):
-    import pkgutil
+    import importlib.util
 
-    monkeypatch.setattr(pkgutil, "get_loader", lambda name: None)
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name: None)
     with pytest.raises(RendererError, match="EGL plugin could not be loaded"):
         connect(egl=True)
 
@@ -102,3 +102,21 @@ def test_ground_has_no_holes(tiny_world):
     for x, y, z, yaw in free_poses(scene.grids, scene.cfg.size_m, 40):
         _, depth = cam.render(x, y, z, yaw)
         assert (depth[40:] < 255.0).all(), (x, y, yaw)  # below the horizon there is always ground
+
+
+def test_egl_renderer_renders_the_world(tiny_world):
+    """The opt-in EGL plugin (Mesa's llvmpipe on this CPU machine) renders the same scene layout.
+
+    Its depth is not yet pixel-compatible with TinyRenderer (the horizon and far ground differ by
+    up to ~20%): TinyRenderer stays the default and the renderer the data sets are made with.
+    """
+    from cadence_bullet.sim.scene import load_world
+
+    cfg = CameraConfig(width_px=64, height_px=36)
+    tiny = load_world(tiny_world, collision=False)
+    egl = load_world(tiny_world, client=connect(egl=True), collision=False)
+    _, d_tiny = Camera(tiny.client, cfg).render(0.0, -10.0, 4.0, 90.0)
+    rgb, d_egl = Camera(egl.client, dataclasses.replace(cfg, renderer="egl")).render(0.0, -10.0, 4.0, 90.0)
+    assert rgb.shape == (36, 64, 3) and d_egl.shape == (36, 64) and rgb.std() > 5
+    assert abs((d_egl == 255.0).mean() - (d_tiny == 255.0).mean()) < 0.1  # about the same sky
+    assert 1.0 <= d_egl.min() and np.median(np.abs(d_egl - d_tiny) / d_tiny) < 0.1
