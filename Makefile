@@ -23,7 +23,9 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(PY) scripts/generate_world.py --preset $(PRESET) --seed $(SEED) --out $(WORLD)
 	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out datasets/$(PRESET)-$(SEED) --workers 2
-	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png"
+	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out caches/$(PRESET)-$(SEED) --workers 2
+	$(PY) scripts/make_paths.py --preset $(PRESET) --world $(WORLD) --out $(WORLD)/paths
+	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests
@@ -35,6 +37,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench world
 	$(PY) -m cadence_bullet.bench render
+	$(PY) -m cadence_bullet.bench cache
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

@@ -3,6 +3,8 @@
     cadence world generate --preset quick --seed 7 --out worlds/quick-7
     cadence world validate worlds/quick-7
     cadence collect --world worlds/quick-7 --n 20000 --out datasets/quick-7
+    cadence cache --world worlds/quick-7 --out caches/quick-7
+    cadence paths --world worlds/quick-7 --out worlds/quick-7/paths
 
 Bad input (an unknown preset, a malformed world.json, a missing stage output) prints one line
 ``error: ...`` on stderr and exits with code 2.
@@ -85,6 +87,32 @@ def cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_cache(args: argparse.Namespace) -> int:
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.data.cache import build_cache
+
+    cfg, _ = _config(args)
+    if args.workers is not None:
+        cfg = apply_overrides(cfg, {"cache": {"workers": args.workers}})
+    out = args.out or Path("caches") / Path(args.world).name
+    s = build_cache(args.world, out, cfg, progress=not args.quiet)
+    print(f"{out}: {s['n_views']} views in {s['n_chunks']} chunks ({s['rendered']} rendered now), "
+          f"{s['bytes'] / 1e6:.1f} MB")
+    return 0
+
+
+def cmd_paths(args: argparse.Namespace) -> int:
+    from cadence_bullet.data.paths import make_paths
+
+    cfg, seed = _config(args)
+    out = args.out or Path(args.world) / "paths"
+    m = make_paths(args.world, out, cfg, seed)
+    for split, info in m["splits"].items():
+        short = f"; levels short of their share: {info['levels_short']}" if info["levels_short"] else ""
+        print(f"{out}/{info['file']}: {info['count']} {split} paths, per level {info['per_level']}{short}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cadence", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="stage", required=True)
@@ -110,6 +138,20 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--split-mode", choices=("random", "quadrant"), default=None)
     col.add_argument("--quiet", action="store_true", help="no progress bar")
     col.set_defaults(func=cmd_collect)
+
+    cache = sub.add_parser("cache", help="render the observation cache of a world")
+    _add_config_args(cache)
+    cache.add_argument("--world", type=Path, required=True, help="world folder")
+    cache.add_argument("--out", type=Path, default=None, help="cache folder (default caches/WORLD)")
+    cache.add_argument("--workers", type=int, default=None, help="parallel render processes")
+    cache.add_argument("--quiet", action="store_true", help="no progress bar")
+    cache.set_defaults(func=cmd_cache)
+
+    paths = sub.add_parser("paths", help="sample A* episode sets by difficulty level")
+    _add_config_args(paths)
+    paths.add_argument("--world", type=Path, required=True, help="world folder")
+    paths.add_argument("--out", type=Path, default=None, help="output folder (default WORLD/paths)")
+    paths.set_defaults(func=cmd_paths)
     return parser
 
 

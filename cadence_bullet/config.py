@@ -189,6 +189,49 @@ class CollectConfig:
 
 
 @dataclass(frozen=True)
+class PathsConfig:
+    """A* episode sets and the curriculum's difficulty levels."""
+
+    goal_radius_m: float = 4.0
+    """The goal is reached within this 2D distance of the target, metres."""
+    n_train: int = 20000
+    """Training paths (in the three training quadrants)."""
+    n_val: int = 1000
+    """Validation paths (in the hold-out quadrant)."""
+    n_test: int = 1000
+    """Test paths (in the hold-out quadrant, disjoint from validation)."""
+    level_edges: tuple[int, ...] = (4, 5, 6, 7, 8, 9, 10, 11, 12, 13)
+    """Upper path lengths (actions) of every level but the last: <=4, 5, ..., 13, >=14 (11 levels)."""
+    max_starts: int = 200000
+    """Give up sampling a split after this many start states."""
+
+    def __post_init__(self) -> None:
+        _check(self.goal_radius_m > 0, "paths.goal_radius_m must be > 0")
+        _check(self.n_train >= 0 and self.n_val >= 0 and self.n_test >= 0, "paths counts must be >= 0")
+        _check(len(self.level_edges) >= 1 and list(self.level_edges) == sorted(set(self.level_edges)),
+               "paths.level_edges must be increasing")
+        _check(self.max_starts > 0, "paths.max_starts must be > 0")
+
+    @property
+    def n_levels(self) -> int:
+        return len(self.level_edges) + 1
+
+
+@dataclass(frozen=True)
+class CacheConfig:
+    """The observation cache."""
+
+    chunk_cells: int = 16
+    """Side of the square spatial chunks the cache is built in, cells."""
+    workers: int = 1
+    """Parallel render processes."""
+
+    def __post_init__(self) -> None:
+        _check(self.chunk_cells >= 1, "cache.chunk_cells must be >= 1")
+        _check(self.workers >= 1, "cache.workers must be >= 1")
+
+
+@dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
 
@@ -200,6 +243,8 @@ class Preset:
     camera: CameraConfig = field(default_factory=CameraConfig)
     drone: DroneConfig = field(default_factory=DroneConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
+    paths: PathsConfig = field(default_factory=PathsConfig)
+    cache: CacheConfig = field(default_factory=CacheConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
@@ -219,6 +264,8 @@ PRESETS: dict[str, Preset] = {
         camera=CameraConfig(width_px=64, height_px=36),
         drone=DroneConfig(move_magnitudes_m=(2.0, 4.0, 8.0, 16.0)),
         collect=CollectConfig(n_samples=40, shard_size=16),
+        paths=PathsConfig(n_train=300, n_val=40, n_test=40, max_starts=5000),
+        cache=CacheConfig(chunk_cells=8),
     ),
     "quick": Preset(
         name="quick",

@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render} [--json]"""
+"""python -m cadence_bullet.bench {world,render,cache} [--json]"""
 
 from __future__ import annotations
 
@@ -11,15 +11,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m cadence_bullet.bench")
     sub = parser.add_subparsers(dest="what", required=True)
     for name, help_ in (("world", "generate and load the quick and paper worlds"),
-                        ("render", "RGB+depth views per second vs a naive one-body-per-object scene")):
+                        ("render", "RGB+depth views per second vs a naive one-body-per-object scene"),
+                        ("cache", "observation cache build, lookups, A* paths, sizes")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
     args = parser.parse_args(argv)
     if args.what == "world":
         from cadence_bullet.bench.world import run
-    else:
+    elif args.what == "render":
         from cadence_bullet.bench.render import run
+    else:
+        from cadence_bullet.bench.cache import run
     result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
     if args.json:
         print(json.dumps(result, sort_keys=True))

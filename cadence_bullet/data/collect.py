@@ -19,14 +19,21 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import multiprocessing as mp
 from pathlib import Path
 
 import numpy as np
 
 from cadence_bullet.config import CameraConfig, CollectConfig, Preset
-from cadence_bullet.errors import DatasetError, PoseError
-from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from cadence_bullet.data.shards import (
+    check_or_write_request,
+    npy_bytes,
+    remove_stale_temp_files,
+    run_jobs,
+    shard_checksums,
+    write_shard,
+)
+from cadence_bullet.errors import PoseError
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.world.occupancy import QUADRANTS, quadrant_of
 
 SCHEMA_VERSION = 1
@@ -90,8 +97,8 @@ def _init_worker(world_dir: str, camera_cfg: dict) -> None:
     _worker["camera"] = Camera(scene.client, cam)
 
 
-def _render_shard(job: tuple[int, str, np.ndarray]) -> tuple[int, int]:
-    """Render one shard's poses and write its files; returns (shard index, samples)."""
+def _render_shard(job: tuple[int, str, np.ndarray]) -> int:
+    """Render one shard's poses and write its files; returns the number of samples."""
     k, shard_dir, poses = job
     cam = _worker["camera"]
     h, w = cam.cfg.height_px, cam.cfg.width_px
@@ -100,41 +107,13 @@ def _render_shard(job: tuple[int, str, np.ndarray]) -> tuple[int, int]:
     for j, (x, y, z, yaw, pitch) in enumerate(poses):
         rgb[j], d = cam.render(x, y, z, yaw, pitch)
         depth[j] = np.round(d * 100.0).astype(np.uint16)
-    write_shard(Path(shard_dir), k, {"rgb": rgb, "depth": depth, "pose": poses.astype(np.float32)})
-    return k, len(poses)
-
-
-def _npy_bytes(a: np.ndarray) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, np.ascontiguousarray(a), allow_pickle=False)
-    return buf.getvalue()
+    write_shard(Path(shard_dir), shard_name(k), {"rgb": rgb, "depth": depth, "pose": poses.astype(np.float32)},
+                len(poses))
+    return len(poses)
 
 
 def shard_name(k: int) -> str:
     return f"shard_{k:05d}"
-
-
-def write_shard(shard_dir: Path, k: int, arrays: dict[str, np.ndarray]) -> None:
-    """Write the arrays, then the checksum sidecar that marks the shard as complete."""
-    sums = {}
-    for name in ARRAYS:
-        data = _npy_bytes(arrays[name])
-        atomic_write_bytes(shard_dir / f"{shard_name(k)}.{name}.npy", data)
-        sums[name] = sha256_bytes(data)
-    atomic_write_json(shard_dir / f"{shard_name(k)}.json", {"count": len(arrays["pose"]), "sha256": sums})
-
-
-def shard_is_complete(shard_dir: Path, k: int, count: int) -> bool:
-    """True when the shard's sidecar exists and every array matches its checksum."""
-    side = shard_dir / f"{shard_name(k)}.json"
-    try:
-        meta = json.loads(side.read_text())
-        return meta["count"] == count and all(
-            sha256_file(shard_dir / f"{shard_name(k)}.{a}.npy") == meta["sha256"][a] for a in ARRAYS)
-    except (OSError, ValueError, KeyError, TypeError):
-        return False
 
 
 # -- the stage ------------------------------------------------------------------------------
@@ -163,23 +142,23 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
         "camera": dataclasses.asdict(cfg.camera),
         "collect": {k: v for k, v in dataclasses.asdict(cc).items() if k != "workers"},
     }
-    _check_or_write_request(out, request)
+    check_or_write_request(out / "collect.json", request)
 
     poses = np.stack([sample_pose(i, seed, occupied, wcfg.size_m, wcfg.flight_alt_m, cc)
                       for i in range(cc.n_samples)])
     split = assign_splits(poses[:, :2], cc, seed)
     if not (out / "split.npy").is_file() or not np.array_equal(np.load(out / "split.npy"), split):
-        atomic_write_bytes(out / "split.npy", _npy_bytes(split))
+        atomic_write_bytes(out / "split.npy", npy_bytes(split))
     shard_dir = out / "shards"
     shard_dir.mkdir(parents=True, exist_ok=True)
-    for stale in shard_dir.glob(".shard_*.tmp"):  # half-written by a killed run, never renamed
-        stale.unlink()
+    remove_stale_temp_files(shard_dir)
     n_shards = -(-cc.n_samples // cc.shard_size)
     bounds = [(k * cc.shard_size, min(cc.n_samples, (k + 1) * cc.shard_size)) for k in range(n_shards)]
-    todo = [k for k, (a, b) in enumerate(bounds) if not shard_is_complete(shard_dir, k, b - a)]
+    todo = [k for k, (a, b) in enumerate(bounds) if shard_checksums(shard_dir, shard_name(k), ARRAYS, b - a) is None]
     jobs = [(k, str(shard_dir), poses[bounds[k][0]:bounds[k][1]]) for k in todo]
-    rendered = _run_jobs(jobs, str(world_dir), dataclasses.asdict(cfg.camera), cc.workers, progress,
-                         total=cc.n_samples, done=cc.n_samples - sum(len(j[2]) for j in jobs))
+    rendered = run_jobs(_render_shard, jobs, _init_worker, (str(world_dir), dataclasses.asdict(cfg.camera)),
+                        cc.workers, progress, total=cc.n_samples,
+                        done=cc.n_samples - sum(len(j[2]) for j in jobs), desc="collect")
 
     shards = []
     for k, (a, b) in enumerate(bounds):
@@ -201,43 +180,3 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
 
         write_preview(out)
     return {"n_samples": cc.n_samples, "n_shards": n_shards, "rendered": rendered, "splits": counts}
-
-
-def _check_or_write_request(out: Path, request: dict) -> None:
-    path = out / "collect.json"
-    if path.is_file():
-        try:
-            old = json.loads(path.read_text())
-        except ValueError:
-            old = None
-        if old is not None and old != json.loads(json.dumps(request)):
-            diff = sorted(k for k in request if old.get(k) != json.loads(json.dumps(request[k])))
-            raise DatasetError(f"{out}: holds a data set made with other settings ({', '.join(diff)} differ); "
-                               "choose another --out or delete the folder")
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(path, request)
-
-
-def _run_jobs(jobs: list, world_dir: str, camera_cfg: dict, workers: int, progress: bool,
-              total: int, done: int) -> int:
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, initial=done, unit="view", desc="collect", disable=not progress)
-    rendered = 0
-    try:
-        if workers <= 1 or len(jobs) <= 1:
-            if jobs:
-                _init_worker(world_dir, camera_cfg)
-            for job in jobs:
-                _, n = _render_shard(job)
-                rendered += n
-                bar.update(n)
-        else:
-            ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no PyBullet state is inherited
-            with ctx.Pool(min(workers, len(jobs)), initializer=_init_worker, initargs=(world_dir, camera_cfg)) as pool:
-                for _, n in pool.imap_unordered(_render_shard, jobs):
-                    rendered += n
-                    bar.update(n)
-    finally:
-        bar.close()
-    return rendered

@@ -6,7 +6,8 @@ order: rotate clockwise 90, rotate counter-clockwise 90, then strafe right, stra
 forward with each configured magnitude (20 actions for {1, 2, 4, 8, 16, 32} m). A move runs in
 steps of one cell; before each step the distance sensor looks along the move and the move stops
 short of a surface that the step would bring closer than ``collision_threshold_m``, or of the
-map edge. Collisions never happen and never end anything.
+map edge. Collisions never happen and never end anything. The same model on the occupancy grid,
+without PyBullet, is :class:`cadence_bullet.world.motion.GridMotion` (the drone in cache mode).
 """
 
 from __future__ import annotations
@@ -20,31 +21,7 @@ from cadence_bullet.config import DroneConfig
 from cadence_bullet.errors import PoseError
 from cadence_bullet.sim.range_sensor import RangeSensor
 from cadence_bullet.sim.scene import Scene
-
-HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
-HEADING_STEP = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offset of one step forward, per heading
-ActionKind = Literal["rotate_cw", "rotate_ccw", "strafe_right", "strafe_left", "forward"]
-
-
-@dataclass(frozen=True)
-class Action:
-    kind: ActionKind
-    magnitude_m: float = 0.0
-
-    @property
-    def name(self) -> str:
-        return self.kind if self.kind.startswith("rotate") else f"{self.kind}_{self.magnitude_m:g}m"
-
-
-def action_set(magnitudes_m: tuple[float, ...]) -> tuple[Action, ...]:
-    """The discrete actions in index order (see the module docstring)."""
-    moves = tuple(Action(k, float(m)) for k in ("strafe_right", "strafe_left", "forward") for m in magnitudes_m)
-    return (Action("rotate_cw"), Action("rotate_ccw")) + moves
-
-
-def move_heading(heading: int, kind: ActionKind) -> int:
-    """Heading index of the direction a move goes in (right is clockwise of the heading)."""
-    return {"forward": heading, "strafe_right": (heading - 1) % 4, "strafe_left": (heading + 1) % 4}[kind]
+from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, Action, action_set, move_heading
 
 
 @dataclass(frozen=True)

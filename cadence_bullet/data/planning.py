@@ -1,0 +1,169 @@
+"""Length-optimal planning on the flight grid with the drone's exact motion model.
+
+Every action costs 1, so an optimal path has the fewest actions. ``Planner.astar`` answers one
+start/target query with A* and an admissible heuristic; ``Planner.bfs`` runs a vectorised
+breadth-first search from a start over the whole state space (cell x heading), which gives the
+optimal number of actions to every target at once; the episode sets are sampled from it.
+Both agree by construction of the motion model (``GridMotion``), and a test checks it.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cadence_bullet.world.motion import GridMotion
+
+
+@dataclass
+class BFSResult:
+    """Breadth-first search tree from one start state.
+
+    dist: (S,) int32 actions from the start, -1 where unreachable; parent: (S,) int32 previous
+    state; action: (S,) int16 action that led here. S = n * n * 4 (state index of GridMotion).
+    """
+
+    start: int
+    dist: np.ndarray
+    parent: np.ndarray
+    action: np.ndarray
+
+
+class Planner:
+    """Args:
+        motion: the grid motion model.
+        grid_res_m: cell size, metres.
+        goal_radius_m: the goal is reached within this 2D distance of the target cell centre.
+    """
+
+    def __init__(self, motion: GridMotion, grid_res_m: float, goal_radius_m: float = 4.0):
+        self.motion = motion
+        self.n = motion.n
+        self.res = float(grid_res_m)
+        self.goal_radius_m = float(goal_radius_m)
+        self.table = motion.transition_table()
+        self._succ = None
+        r = int(math.floor(goal_radius_m / grid_res_m + 1e-9))
+        self.goal_offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1)
+                                      if (dx * dx + dy * dy) * grid_res_m**2 <= goal_radius_m**2 + 1e-9])
+        self.max_cells_per_action = int(max(motion.steps.max(), 1))
+
+    # -- goals ---------------------------------------------------------------------------
+    def in_goal(self, ix, iy, tx, ty):
+        """Whether cell (ix, iy) is within the goal radius of target cell (tx, ty) (arrays welcome)."""
+        d2 = ((np.asarray(ix) - tx) ** 2 + (np.asarray(iy) - ty) ** 2) * self.res**2
+        return d2 <= self.goal_radius_m**2 + 1e-9
+
+    def heuristic(self, ix: int, iy: int, tx: int, ty: int) -> int:
+        """Admissible lower bound on the actions left: reaching the goal disk needs |dx| and |dy|
+        each within the radius, and one action moves at most max_cells_per_action cells along one axis."""
+        r_cells = self.goal_radius_m / self.res
+        m = self.max_cells_per_action
+        hx = math.ceil(max(0.0, abs(ix - tx) - r_cells - 1e-9) / m)
+        hy = math.ceil(max(0.0, abs(iy - ty) - r_cells - 1e-9) / m)
+        return hx + hy
+
+    # -- A* --------------------------------------------------------------------------------
+    def astar(self, start: tuple[int, int, int], target: tuple[int, int]) -> list[int] | None:
+        """The fewest actions from start (ix, iy, heading) to within the goal radius of target
+        (tx, ty), or None when no path exists. Ties break deterministically."""
+        if self._succ is None:
+            self._succ = self.table.T.tolist()
+        tx, ty = target
+        n = self.n
+        s0 = int(self.motion.state_index(*start))
+        came: dict[int, tuple[int, int]] = {s0: (-1, -1)}
+        g = {s0: 0}
+        heap = [(self.heuristic(start[0], start[1], tx, ty), 0, s0)]
+        while heap:
+            f, gs, s = heapq.heappop(heap)
+            if gs > g[s]:
+                continue
+            ix, iy = divmod(s // 4, n)
+            if self.in_goal(ix, iy, tx, ty):
+                return self._unwind(came, s)
+            for a, t in enumerate(self._succ[s]):
+                if t == s:
+                    continue
+                gt = gs + 1
+                if gt < g.get(t, 1 << 30):
+                    g[t] = gt
+                    came[t] = (s, a)
+                    tix, tiy = divmod(t // 4, n)
+                    heapq.heappush(heap, (gt + self.heuristic(tix, tiy, tx, ty), gt, t))
+        return None
+
+    @staticmethod
+    def _unwind(came: dict[int, tuple[int, int]], s: int) -> list[int]:
+        actions = []
+        while came[s][0] >= 0:
+            s, a = came[s]
+            actions.append(a)
+        return actions[::-1]
+
+    # -- BFS ------------------------------------------------------------------------------
+    def bfs(self, start: tuple[int, int, int]) -> BFSResult:
+        """Optimal action counts from start to every state (vectorised, deterministic)."""
+        n_states = self.table.shape[1]
+        s0 = int(self.motion.state_index(*start))
+        dist = np.full(n_states, -1, np.int32)
+        parent = np.full(n_states, -1, np.int32)
+        action = np.full(n_states, -1, np.int16)
+        dist[s0] = 0
+        frontier = np.array([s0], np.int32)
+        level = 0
+        n_actions = self.table.shape[0]
+        while len(frontier):
+            cand = self.table[:, frontier].ravel()  # action-major: lower action indices win ties
+            src = np.tile(frontier, n_actions)
+            act = np.repeat(np.arange(n_actions, dtype=np.int16), len(frontier))
+            new = dist[cand] < 0
+            cand, src, act = cand[new], src[new], act[new]
+            uniq, first = np.unique(cand, return_index=True)
+            level += 1
+            dist[uniq] = level
+            parent[uniq] = src[first]
+            action[uniq] = act[first]
+            frontier = uniq.astype(np.int32)
+        return BFSResult(s0, dist, parent, action)
+
+    def goal_distance_map(self, bfs: BFSResult) -> tuple[np.ndarray, np.ndarray]:
+        """For every target cell: the fewest actions to reach its goal disk from the BFS start,
+        and the goal state reached (ties: lowest state index).
+
+        Returns:
+            (n, n) int32 actions (-1: unreachable) and (n, n) int32 state index.
+        """
+        n = self.n
+        big = np.iinfo(np.int32).max
+        d = np.where(bfs.dist < 0, big, bfs.dist).reshape(n, n, 4)
+        best_h = d.argmin(axis=2)
+        cell_d = np.take_along_axis(d, best_h[..., None], axis=2)[..., 0]
+        cell_state = (np.arange(n)[:, None] * n + np.arange(n)[None, :]) * 4 + best_h
+        out_d = np.full((n, n), big, np.int64)
+        out_s = np.full((n, n), -1, np.int64)
+        # key = distance * S + state: the minimum picks the nearest, then the lowest state index
+        key_cell = np.where(cell_d < big, cell_d.astype(np.int64) * (4 * n * n) + cell_state, np.iinfo(np.int64).max)
+        key = np.full((n, n), np.iinfo(np.int64).max, np.int64)
+        for dx, dy in self.goal_offsets:  # target t's disk holds cell t + (dx, dy)
+            src = key_cell[max(dx, 0):n + min(dx, 0), max(dy, 0):n + min(dy, 0)]
+            dst = key[max(-dx, 0):n + min(-dx, 0), max(-dy, 0):n + min(-dy, 0)]
+            np.minimum(dst, src, out=dst)
+        ok = key < np.iinfo(np.int64).max
+        out_d[ok] = key[ok] // (4 * n * n)
+        out_s[ok] = key[ok] % (4 * n * n)
+        out_d[~ok] = -1
+        return out_d.astype(np.int32), out_s.astype(np.int32)
+
+    def path_to(self, bfs: BFSResult, goal_state: int) -> tuple[list[int], list[int]]:
+        """Actions and visited states (start first) from the BFS start to goal_state."""
+        actions, states = [], [goal_state]
+        s = goal_state
+        while s != bfs.start:
+            actions.append(int(bfs.action[s]))
+            s = int(bfs.parent[s])
+            states.append(s)
+        return actions[::-1], states[::-1]

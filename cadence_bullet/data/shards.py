@@ -1,0 +1,100 @@
+"""Sharded array files with checksum sidecars, and a process pool that renders shards.
+
+A shard ``STEM`` is a set of ``STEM.NAME.npy`` files plus ``STEM.json`` holding their checksums;
+the sidecar is written last, so its presence with matching checksums means the shard is complete.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import multiprocessing as mp
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+
+from cadence_bullet.errors import DatasetError
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+
+
+def npy_bytes(a: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(a), allow_pickle=False)
+    return buf.getvalue()
+
+
+def write_shard(folder: Path, stem: str, arrays: dict[str, np.ndarray], count: int) -> dict[str, str]:
+    """Write the arrays, then the sidecar; returns the checksums."""
+    sums = {}
+    for name, a in arrays.items():
+        data = npy_bytes(a)
+        atomic_write_bytes(folder / f"{stem}.{name}.npy", data)
+        sums[name] = sha256_bytes(data)
+    atomic_write_json(folder / f"{stem}.json", {"count": count, "sha256": sums})
+    return sums
+
+
+def shard_checksums(folder: Path, stem: str, names: Iterable[str], count: int) -> dict[str, str] | None:
+    """The shard's checksums when it is complete and intact, else None."""
+    try:
+        meta = json.loads((folder / f"{stem}.json").read_text())
+        ok = meta["count"] == count and all(
+            sha256_file(folder / f"{stem}.{n}.npy") == meta["sha256"][n] for n in names)
+        return meta["sha256"] if ok else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def remove_stale_temp_files(folder: Path) -> None:
+    """Delete temp files a killed run left half-written (never renamed into place)."""
+    for stale in Path(folder).glob(".*.tmp"):
+        stale.unlink()
+
+
+def run_jobs(fn: Callable, jobs: list, init: Callable, initargs: tuple, workers: int, progress: bool,
+             total: int, done: int, desc: str, unit: str = "view") -> int:
+    """Run ``fn(job) -> items`` over jobs, in ``workers`` spawned processes (each runs ``init``
+    first) or in this process; shows a progress bar; returns the number of items done."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, initial=done, unit=unit, desc=desc, disable=not progress)
+    finished = 0
+    try:
+        if workers <= 1 or len(jobs) <= 1:
+            if jobs:
+                init(*initargs)
+            for job in jobs:
+                k = fn(job)
+                finished += k
+                bar.update(k)
+        else:
+            ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no PyBullet state is inherited
+            with ctx.Pool(min(workers, len(jobs)), initializer=init, initargs=initargs) as pool:
+                for k in pool.imap_unordered(fn, jobs):
+                    finished += k
+                    bar.update(k)
+    finally:
+        bar.close()
+    return finished
+
+
+def check_or_write_request(path: Path, request: dict) -> None:
+    """Record what a stage was asked to build; refuse to resume a folder built with other inputs.
+
+    Raises:
+        DatasetError: ``path`` exists and holds a different request (names the differing keys).
+    """
+    path = Path(path)
+    canonical = json.loads(json.dumps(request))
+    if path.is_file():
+        try:
+            old = json.loads(path.read_text())
+        except ValueError:
+            old = None
+        if old is not None and old != canonical:
+            diff = sorted(k for k in canonical if old.get(k) != canonical[k])
+            raise DatasetError(f"{path.parent}: holds data made with other settings ({', '.join(diff)} differ); "
+                               "choose another --out or delete the folder")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(path, request)

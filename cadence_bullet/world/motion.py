@@ -1,0 +1,122 @@
+"""The drone's discrete motion model on the occupancy grid (no PyBullet).
+
+Actions, in index order: rotate clockwise 90, rotate counter-clockwise 90, then strafe right,
+strafe left and forward with each configured magnitude. A move runs cell by cell and stops in the
+last free cell before an occupied cell or the map edge, exactly as the live drone's collision
+avoidance does; a move never ends in an occupied cell. Headings are indices 0..3 for
+0, 90, 180, 270 degrees (0 faces +x, counter-clockwise positive). This module is the drone in
+cache mode, and the transition function A* plans with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+HEADINGS_DEG = (0.0, 90.0, 180.0, 270.0)
+HEADING_STEP = ((1, 0), (0, 1), (-1, 0), (0, -1))  # cell offset of one step, per heading
+ActionKind = Literal["rotate_cw", "rotate_ccw", "strafe_right", "strafe_left", "forward"]
+
+
+@dataclass(frozen=True)
+class Action:
+    kind: ActionKind
+    magnitude_m: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return self.kind if self.kind.startswith("rotate") else f"{self.kind}_{self.magnitude_m:g}m"
+
+
+def action_set(magnitudes_m: tuple[float, ...]) -> tuple[Action, ...]:
+    """The discrete actions in index order (see the module docstring)."""
+    moves = tuple(Action(k, float(m)) for k in ("strafe_right", "strafe_left", "forward") for m in magnitudes_m)
+    return (Action("rotate_cw"), Action("rotate_ccw")) + moves
+
+
+def move_heading(heading: int, kind: ActionKind) -> int:
+    """Heading index of the direction a move goes in (right is clockwise of the heading)."""
+    return {"forward": heading, "strafe_right": (heading - 1) % 4, "strafe_left": (heading + 1) % 4}[kind]
+
+
+def free_run_lengths(free: np.ndarray) -> np.ndarray:
+    """(4, n, n) int32: how many cells one can step in each heading from each cell before the next
+    cell is occupied or off the map."""
+    n = free.shape[0]
+    run = np.zeros((4, n, n), np.int32)
+    # heading 0 (+x): run[ix] = free[ix+1] * (1 + run[ix+1]); the others by symmetry
+    for h, (dx, dy) in enumerate(HEADING_STEP):
+        f = free
+        if dx:
+            f = f if dx > 0 else f[::-1, :]
+        else:
+            f = (f.T if dy > 0 else f[:, ::-1].T)
+        r = np.zeros((n, n), np.int32)
+        for i in range(n - 2, -1, -1):
+            r[i] = np.where(f[i + 1], r[i + 1] + 1, 0)
+        if dx:
+            run[h] = r if dx > 0 else r[::-1, :]
+        else:
+            run[h] = r.T if dy > 0 else r.T[:, ::-1]
+    return run
+
+
+class GridMotion:
+    """Moves on a flight grid.
+
+    Args:
+        occupied: (n, n) bool, indexed [ix, iy].
+        grid_res_m: cell size, metres; every magnitude must be a multiple of it.
+        magnitudes_m: move magnitudes, metres.
+    """
+
+    def __init__(self, occupied: np.ndarray, grid_res_m: float, magnitudes_m: tuple[float, ...]):
+        self.occupied = np.asarray(occupied, bool)
+        self.n = self.occupied.shape[0]
+        self.actions = action_set(magnitudes_m)
+        self.steps = np.array([0, 0] + [int(round(a.magnitude_m / grid_res_m)) for a in self.actions[2:]])
+        self.run = free_run_lengths(~self.occupied)
+        self._table: np.ndarray | None = None
+
+    def step(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, int, str | None]:
+        """Apply one action; returns (ix, iy, heading, cells moved, stopped_by).
+
+        stopped_by is None when the move ran its full magnitude (and for rotations), else
+        'obstacle' or 'edge', whichever stopped it.
+        """
+        a = self.actions[action]
+        if a.kind == "rotate_cw":
+            return ix, iy, (heading - 1) % 4, 0, None
+        if a.kind == "rotate_ccw":
+            return ix, iy, (heading + 1) % 4, 0, None
+        h = move_heading(heading, a.kind)
+        want = int(self.steps[action])
+        k = min(want, int(self.run[h, ix, iy]))
+        dx, dy = HEADING_STEP[h]
+        stopped = None
+        if k < want:
+            bx, by = ix + (k + 1) * dx, iy + (k + 1) * dy
+            stopped = "edge" if not (0 <= bx < self.n and 0 <= by < self.n) else "obstacle"
+        return ix + k * dx, iy + k * dy, heading, k, stopped
+
+    def state_index(self, ix, iy, heading):
+        """Flat state index (ix * n + iy) * 4 + heading (works on arrays)."""
+        return (np.asarray(ix) * self.n + np.asarray(iy)) * 4 + np.asarray(heading)
+
+    def transition_table(self) -> np.ndarray:
+        """(n_actions, n * n * 4) int32: the next state index of every (action, state)."""
+        if self._table is None:
+            n = self.n
+            ix, iy, h = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), np.arange(4), indexing="ij"))
+            table = np.empty((len(self.actions), n * n * 4), np.int32)
+            table[0] = self.state_index(ix, iy, (h - 1) % 4)
+            table[1] = self.state_index(ix, iy, (h + 1) % 4)
+            step = np.array(HEADING_STEP)
+            for a, act in enumerate(self.actions[2:], start=2):
+                mh = np.array([move_heading(k, act.kind) for k in range(4)])[h]
+                k = np.minimum(self.steps[a], self.run[mh, ix, iy])
+                table[a] = self.state_index(ix + k * step[mh, 0], iy + k * step[mh, 1], h)
+            self._table = table
+        return self._table

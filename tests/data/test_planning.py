@@ -1,0 +1,107 @@
+"""A* is length-optimal (checked against a plain breadth-first search), live and grid motion agree,
+and A* paths replayed by the live drone reach their goals in the same number of actions."""
+
+from collections import deque
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from cadence_bullet.config import get_preset
+from cadence_bullet.data.paths import level_of
+from cadence_bullet.data.planning import Planner
+from cadence_bullet.sim.drone import KinematicDrone
+from cadence_bullet.sim.scene import load_world
+from cadence_bullet.world.motion import GridMotion
+
+
+def _plain_bfs(m: GridMotion, planner: Planner, start, target):
+    """Textbook BFS over (ix, iy, heading) with the step function: the reference optimum."""
+    seen = {start}
+    q = deque([(start, 0)])
+    while q:
+        (ix, iy, h), d = q.popleft()
+        if planner.in_goal(ix, iy, *target):
+            return d
+        for a in range(len(m.actions)):
+            s = m.step(ix, iy, h, a)[:3]
+            if s not in seen:
+                seen.add(s)
+                q.append((s, d + 1))
+    return None
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_astar_is_optimal_on_small_maps(seed):
+    rng = np.random.default_rng(seed)
+    occ = rng.random((14, 14)) > 0.72
+    m = GridMotion(occ, 2.0, (2.0, 4.0, 8.0))
+    planner = Planner(m, 2.0, goal_radius_m=2.0)
+    free = np.argwhere(~occ)
+    for _ in range(25):
+        s = free[rng.integers(len(free))]
+        t = free[rng.integers(len(free))]
+        start = (int(s[0]), int(s[1]), int(rng.integers(4)))
+        ref = _plain_bfs(m, planner, start, (int(t[0]), int(t[1])))
+        path = planner.astar(start, (int(t[0]), int(t[1])))
+        assert (path is None) == (ref is None)
+        if path is not None:
+            assert len(path) == ref
+            ix, iy, h = start
+            for a in path:  # the path really gets there
+                ix, iy, h = m.step(ix, iy, h, a)[:3]
+            assert planner.in_goal(ix, iy, *t)
+        # the vectorised BFS agrees too, and the heuristic never overestimates
+        dmap, _ = planner.goal_distance_map(planner.bfs(start))
+        assert dmap[t[0], t[1]] == (-1 if ref is None else ref)
+        assert ref is None or planner.heuristic(start[0], start[1], *t) <= ref
+
+
+def test_levels_follow_the_paper():
+    edges = get_preset("quick").paths.level_edges
+    assert level_of([1, 4, 5, 9, 13, 14, 30], edges).tolist() == [0, 0, 1, 5, 9, 10, 10]
+    assert get_preset("quick").paths.n_levels == 11
+
+
+@pytest.fixture(scope="module")
+def live(tiny_world):
+    scene = load_world(tiny_world)
+    cfg = get_preset("tiny")
+    yield scene, KinematicDrone(scene, cfg.drone), GridMotion(scene.grids["occupied"], 2.0, cfg.drone.move_magnitudes_m)
+    p.disconnect(scene.client)
+
+
+def test_live_and_grid_moves_stop_in_the_same_cell(live):
+    _, drone, grid = live
+    free = np.argwhere(~grid.occupied)
+    rng = np.random.default_rng(0)
+    for _ in range(1000):
+        ix, iy = (int(v) for v in free[rng.integers(len(free))])
+        h, a = int(rng.integers(4)), int(rng.integers(2, len(grid.actions)))
+        drone.place(ix, iy, h)
+        r = drone.step(a)
+        gx, gy, gh, _, stopped = grid.step(ix, iy, h, a)
+        assert (r.ix, r.iy, r.heading, r.stopped_by) == (gx, gy, gh, stopped), (ix, iy, h, a)
+
+
+def test_astar_paths_replayed_live_reach_the_goal(live):
+    scene, drone, grid = live
+    planner = Planner(grid, 2.0, 4.0)
+    free = np.argwhere(~grid.occupied)
+    rng = np.random.default_rng(1)
+    replayed = 0
+    while replayed < 200:
+        s, t = free[rng.integers(len(free))], free[rng.integers(len(free))]
+        start = (int(s[0]), int(s[1]), int(rng.integers(4)))
+        path = planner.astar(start, (int(t[0]), int(t[1])))
+        if not path:
+            continue
+        drone.place(*start)
+        steps = 0
+        for a in path:
+            drone.step(a)
+            steps += 1
+            if planner.in_goal(drone.ix, drone.iy, *t):
+                break
+        assert steps == len(path) and planner.in_goal(drone.ix, drone.iy, *t)
+        replayed += 1
