@@ -11,7 +11,10 @@ def _brute_runs(free):
         for ix in range(n):
             for iy in range(n):
                 k = 0
-                while 0 <= ix + (k + 1) * dx < n and 0 <= iy + (k + 1) * dy < n and free[ix + (k + 1) * dx, iy + (k + 1) * dy]:
+                while True:
+                    x, y = ix + (k + 1) * dx, iy + (k + 1) * dy
+                    if not (0 <= x < n and 0 <= y < n and free[x, y]):
+                        break
                     k += 1
                 out[h, ix, iy] = k
     return out
