@@ -113,6 +113,132 @@ def cmd_paths(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str) -> list[float]:
+    try:
+        out = []
+        for t in text.split(","):
+            t = t.strip()
+            num, _, den = t.partition("/")
+            out.append(float(num) / float(den) if den else float(num))
+        return out
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers like 1,0.5,1/32, got {text!r}") from None
+
+
+def cmd_mde_bench(args: argparse.Namespace) -> int:
+    import json
+    import platform
+
+    import torch
+
+    from cadence_bullet.energy.benchmark import benchmark, benchmark_images, find_power_meter, markdown_table, plot_png
+    from cadence_bullet.energy.profile import SHIPPED
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+    from cadence_bullet.perception.network import SlimmableDepthNet
+
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"--device {args.device}: no CUDA device on this machine")
+    torch.manual_seed(0)
+    if args.sizes:
+        nets = [(SlimmableDepthNet(_alpha(a), (1.0,)), 1.0) for a in args.sizes]
+    else:
+        net = SlimmableDepthNet(_alpha(args.alpha), tuple(args.rhos))
+        nets = [(net, r) for r in args.rhos]
+    h, w = args.height, args.width
+    images = benchmark_images(args.dataset, args.images, h, w)
+    meter, note = find_power_meter(args.device)
+    print(f"power: {note}")
+    results = benchmark(nets, images, args.device, args.warmup, args.repeats, meter=meter)
+    name = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else (
+        f"{platform.processor() or platform.machine()} CPU, {torch.get_num_threads()} threads")
+    method = (f"batch 1, {w}x{h} RGB, {len(images)} images, {args.warmup} warm-up passes per network, "
+              f"{args.repeats} repeats in randomised order; latency median and p90 per size")
+    from cadence_bullet.energy.benchmark import profile_dict
+
+    prof = profile_dict(results, name, note, method)
+    out = Path(args.out)
+    atomic_write_json(out, prof)
+    atomic_write_bytes(out.with_suffix(".md"), markdown_table(prof).encode())
+    ref = json.loads((SHIPPED / "jetson-orin-nano.json").read_text())
+    atomic_write_bytes(out.with_suffix(".png"), plot_png(prof, ref))
+    print(markdown_table(prof))
+    print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}")
+    return 0
+
+
+def _mde_cfg(args: argparse.Namespace):
+    from cadence_bullet.config import apply_overrides
+
+    cfg, seed = _config(args)
+    over = {}
+    if getattr(args, "alpha", None) is not None:
+        over["alpha"] = int(args.alpha)
+    if getattr(args, "rhos", None) is not None:
+        over["rhos"] = list(args.rhos)
+    if getattr(args, "epochs", None) is not None:
+        over["epochs"] = args.epochs
+    return (apply_overrides(cfg, {"mde": over}) if over else cfg), seed
+
+
+def cmd_mde_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from cadence_bullet.perception.train import train_mde
+
+    torch.set_num_threads(args.threads)
+    cfg, seed = _mde_cfg(args)
+    r = train_mde(args.dataset, args.out, cfg.mde, seed, progress=not args.quiet)
+    print(f"{args.out}: best epoch {r['best_epoch']} of {r['epochs']}; val R2 " +
+          ", ".join(f"rho {k} {v['r2']:.4f}" for k, v in r["val"].items()))
+    return 0
+
+
+def cmd_mde_eval(args: argparse.Namespace) -> int:
+    import json
+
+    import torch
+
+    from cadence_bullet.data.dataset import RGBDDataset
+    from cadence_bullet.fsutil import atomic_write_json
+    from cadence_bullet.perception.train import evaluate, load_model
+
+    torch.set_num_threads(args.threads)
+    net = load_model(args.model)
+    ds = RGBDDataset(args.dataset or json.loads((Path(args.model) / "config.json").read_text())["dataset"]["dir"],
+                     "test")
+    holdout = lambda pose: (pose[:, 0] < 0) & (pose[:, 1] >= 0)  # noqa: E731 (the top-left quadrant)
+    metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
+               "dataset": str(ds.folder), "n_test": len(ds)}
+    atomic_write_json(Path(args.model) / "metrics.json", metrics)
+    for split in ("test", "holdout_quadrant"):
+        for rho, m in metrics[split].items():
+            print(f"{split:16s} rho {rho:>6s}: R2 {m['r2']:.4f}  AbsRel {m['abs_rel']:.3f}  RMSE {m['rmse']:.2f} m  "
+                  f"RMSElog {m['rmse_log']:.3f}  d1 {m['delta1']:.3f}  d2 {m['delta2']:.3f}  d3 {m['delta3']:.3f}")
+    print(f"wrote {Path(args.model) / 'metrics.json'}")
+    return 0
+
+
+def cmd_mde_predict(args: argparse.Namespace) -> int:
+    import torch
+
+    from cadence_bullet.perception.predict import predict_into_cache
+
+    torch.set_num_threads(args.threads)
+    info = predict_into_cache(args.cache, args.model, progress=not args.quiet)
+    print(f"{args.cache}: predictions of {args.model} at rho {info['rhos']} "
+          f"({info['chunks_predicted_now']} chunks predicted now) as {', '.join(info['arrays'])}")
+    return 0
+
+
+def _alpha(a: float) -> int:
+    from cadence_bullet.errors import ConfigError
+
+    if a != int(a) or a < 8 or int(a) % 8:
+        raise ConfigError(f"alpha {a:g} must be a multiple of 8 (the narrowest layers have alpha/8 channels)")
+    return int(a)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cadence", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="stage", required=True)
@@ -152,6 +278,46 @@ def build_parser() -> argparse.ArgumentParser:
     paths.add_argument("--world", type=Path, required=True, help="world folder")
     paths.add_argument("--out", type=Path, default=None, help="output folder (default WORLD/paths)")
     paths.set_defaults(func=cmd_paths)
+
+    mde = sub.add_parser("mde", help="the slimmable depth network")
+    msub = mde.add_subparsers(dest="action", required=True)
+    bench = msub.add_parser("bench", help="measure latency (and power where readable); write an energy profile")
+    bench.add_argument("--alpha", type=float, default=256, help="width constant of the slimmable network")
+    bench.add_argument("--rhos", type=_floats, default=[1.0, 0.5, 0.25, 0.125], help="widths, e.g. 1,0.5,1/32")
+    bench.add_argument("--sizes", type=_floats, default=None, help="static networks of these alphas instead")
+    bench.add_argument("--device", default="cpu", help="cpu or cuda")
+    bench.add_argument("--dataset", type=Path, default=None, help="images from this data set (default: generated)")
+    bench.add_argument("--images", type=int, default=10, help="distinct images")
+    bench.add_argument("--height", type=int, default=144)
+    bench.add_argument("--width", type=int, default=256)
+    bench.add_argument("--warmup", type=int, default=5)
+    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--out", type=Path, default=Path("models/energy/local-cpu.json"))
+    bench.set_defaults(func=cmd_mde_bench)
+
+    tr = msub.add_parser("train", help="train the slimmable depth network on a collected data set")
+    _add_config_args(tr)
+    tr.add_argument("--dataset", type=Path, required=True)
+    tr.add_argument("--out", type=Path, required=True, help="model folder")
+    tr.add_argument("--alpha", type=int, default=None)
+    tr.add_argument("--rhos", type=_floats, default=None, help="widths, e.g. 1,0.5,0.25,0.125 or 1,1/32,1/64")
+    tr.add_argument("--epochs", type=int, default=None)
+    tr.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=cmd_mde_train)
+
+    ev = msub.add_parser("eval", help="metrics per width on the test split and the hold-out quadrant")
+    ev.add_argument("--model", type=Path, required=True)
+    ev.add_argument("--dataset", type=Path, default=None, help="default: the one the model was trained on")
+    ev.add_argument("--threads", type=int, default=2)
+    ev.set_defaults(func=cmd_mde_eval)
+
+    pr = msub.add_parser("predict", help="add the model's predictions at every width to an observation cache")
+    pr.add_argument("--cache", type=Path, required=True)
+    pr.add_argument("--model", type=Path, required=True)
+    pr.add_argument("--threads", type=int, default=2)
+    pr.add_argument("--quiet", action="store_true")
+    pr.set_defaults(func=cmd_mde_predict)
     return parser
 
 

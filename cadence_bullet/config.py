@@ -232,6 +232,38 @@ class CacheConfig:
 
 
 @dataclass(frozen=True)
+class MDEConfig:
+    """Training the slimmable depth network."""
+
+    alpha: int = 64
+    """Static width constant: the widest hidden layers have alpha channels."""
+    rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)
+    """Widths trained together (configuration I); every step sums the loss over all of them."""
+    epochs: int = 12
+    """Maximum training epochs."""
+    batch_size: int = 16
+    """Images per optimizer step."""
+    lr: float = 2e-3
+    """Peak learning rate (AdamW, cosine decay over the epochs)."""
+    weight_decay: float = 1e-4
+    """AdamW weight decay."""
+    patience: int = 4
+    """Stop after this many epochs without a better validation loss."""
+    distill: bool = False
+    """In-place distillation: narrower widths also learn from the full width's prediction."""
+    max_train_images: int = 0
+    """Train on at most this many images per epoch (0: all of the train split)."""
+    max_depth_m: float = 255.0
+    """Depth at the sigmoid's upper end, metres."""
+
+    def __post_init__(self) -> None:
+        _check(self.alpha >= 8 and self.alpha % 8 == 0, f"mde.alpha must be a multiple of 8, got {self.alpha}")
+        _check(len(self.rhos) > 0 and all(0 < r <= 1 for r in self.rhos), "mde.rhos must be in (0, 1]")
+        _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
+        _check(self.lr > 0 and self.weight_decay >= 0 and self.max_train_images >= 0, "mde lr > 0, decay >= 0")
+
+
+@dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
 
@@ -245,6 +277,7 @@ class Preset:
     collect: CollectConfig = field(default_factory=CollectConfig)
     paths: PathsConfig = field(default_factory=PathsConfig)
     cache: CacheConfig = field(default_factory=CacheConfig)
+    mde: MDEConfig = field(default_factory=MDEConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
@@ -266,6 +299,7 @@ PRESETS: dict[str, Preset] = {
         collect=CollectConfig(n_samples=40, shard_size=16),
         paths=PathsConfig(n_train=300, n_val=40, n_test=40, max_starts=5000),
         cache=CacheConfig(chunk_cells=8),
+        mde=MDEConfig(alpha=16, epochs=2, batch_size=8, patience=2),
     ),
     "quick": Preset(
         name="quick",
@@ -280,6 +314,7 @@ PRESETS: dict[str, Preset] = {
         camera=CameraConfig(width_px=256, height_px=144),
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.05,
                           body_half_width_m=1.05),
+        mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache} [--json]"""
+"""python -m cadence_bullet.bench {world,render,cache,mde} [--json]"""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="what", required=True)
     for name, help_ in (("world", "generate and load the quick and paper worlds"),
                         ("render", "RGB+depth views per second vs a naive one-body-per-object scene"),
-                        ("cache", "observation cache build, lookups, A* paths, sizes")):
+                        ("cache", "observation cache build, lookups, A* paths, sizes"),
+                        ("mde", "depth-network latency per width, slimming overhead, training rate")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
@@ -21,8 +22,10 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.world import run
     elif args.what == "render":
         from cadence_bullet.bench.render import run
-    else:
+    elif args.what == "cache":
         from cadence_bullet.bench.cache import run
+    else:
+        from cadence_bullet.bench.mde import run
     result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
     if args.json:
         print(json.dumps(result, sort_keys=True))

@@ -140,14 +140,16 @@ def build_cache(world_dir: str | Path, out: str | Path, cfg: Preset, progress: b
     for k, v in enumerate(chunks):
         meta = json.loads((chunk_dir / f"{chunk_name(k)}.json").read_text())
         entries.append({"index": k, "count": len(v), "sha256": meta["sha256"]})
-    size = sum(f.stat().st_size for f in chunk_dir.glob("*.npy"))
+    size = sum(f.stat().st_size for n in ARRAYS for f in chunk_dir.glob(f"*.{n}.npy"))
+    old = json.loads((out / "manifest.json").read_text()) if (out / "manifest.json").is_file() else {}
     manifest = {**request, "kind": "observation_cache", "world_dir": str(world_dir),
                 "grid": {"cells": wcfg.grid_cells, "grid_res_m": wcfg.grid_res_m, "flight_alt_m": wcfg.flight_alt_m,
                          "size_m": wcfg.size_m},
                 "image": {"height_px": cfg.camera.height_px, "width_px": cfg.camera.width_px},
                 "depth": {"dtype": "uint16", "unit": "cm", "kind": cfg.camera.depth_kind},
                 "n_views": total, "n_free_cells": int((~occupied).sum()), "n_chunks": len(chunks),
-                "arrays": list(ARRAYS), "predictions": {}, "bytes": size, "chunks": entries}
+                "arrays": sorted(set(ARRAYS) | set(old.get("arrays", []))),  # keep arrays added later
+                "predictions": old.get("predictions", {}), "bytes": size, "chunks": entries}
     atomic_write_json(out / "manifest.json", manifest)
     return {"n_views": total, "n_chunks": len(chunks), "rendered": rendered, "bytes": size}
 

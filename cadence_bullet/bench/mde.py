@@ -1,0 +1,56 @@
+"""Depth-network benchmark: CPU latency (batch 1, median of repeats) for each (alpha, rho) of the
+quick and paper shapes, the overhead of a slimmed network against a static one of width
+alpha * rho in the same process, and training images per second."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+
+from cadence_bullet.config import get_preset
+from cadence_bullet.energy.benchmark import benchmark, benchmark_images
+from cadence_bullet.perception.network import SlimmableDepthNet
+
+SHAPES = {"quick": (64, (1.0, 0.5, 0.25, 0.125)), "paper": (256, (1.0, 0.5, 0.25, 0.125))}
+
+
+def run(seed: int = 7, log=print) -> dict:
+    torch.manual_seed(0)
+    out: dict = {"latency_ms": {}, "static_latency_ms": {}, "slim_overhead": {}}
+    for preset, (alpha, rhos) in SHAPES.items():
+        cam = get_preset(preset).camera
+        images = benchmark_images(None, 8, cam.height_px, cam.width_px, seed)
+        slim = SlimmableDepthNet(alpha, rhos)
+        nets = [(slim, r) for r in rhos] + [(SlimmableDepthNet(int(alpha * r), (1.0,)), 1.0) for r in rhos]
+        res = benchmark(nets, images, warmup=5, repeats=5, seed=seed)
+        k = len(rhos)
+        for r, m_slim, m_static in zip(rhos, res[:k], res[k:], strict=True):
+            a = float(np.median(m_slim.latencies_ms))
+            b = float(np.median(m_static.latencies_ms))
+            key = f"alpha={alpha},rho={r:g}"
+            out["latency_ms"][key] = round(a, 3)
+            out["static_latency_ms"][f"alpha={int(alpha * r)}"] = round(b, 3)
+            out["slim_overhead"][key] = round(a / b, 3)
+            log(f"{preset:5s} {cam.width_px}x{cam.height_px} {key:20s} {a:7.2f} ms   static alpha={int(alpha * r):<3d} "
+                f"{b:7.2f} ms   overhead {a / b:.2f}x")
+    out["slim_overhead_max"] = max(out["slim_overhead"].values())
+
+    # training throughput: the quick shape, every step sums the loss over all four widths
+    from cadence_bullet.perception.train import train_step
+
+    cam = get_preset("quick").camera
+    net = SlimmableDepthNet(*SHAPES["quick"])
+    opt = torch.optim.AdamW(net.parameters(), 1e-3)
+    x = torch.from_numpy(benchmark_images(None, 16, cam.height_px, cam.width_px, seed)).permute(0, 3, 1, 2)
+    y = torch.rand(16, 1, cam.height_px, cam.width_px) * 100 + 1
+    train_step(net, opt, x, y)
+    t, n = time.perf_counter(), 0
+    while time.perf_counter() - t < 5.0:
+        train_step(net, opt, x, y)
+        n += len(x)
+    out["train_images_per_s"] = round(n / (time.perf_counter() - t), 1)
+    log(f"training (quick shape, batch 16, 4 widths per step): {out['train_images_per_s']:.0f} images/s")
+    log(f"target: slimmed within 1.3x of static ({out['slim_overhead_max']:.2f}x worst)")
+    return out

@@ -1,0 +1,202 @@
+"""Benchmark the depth network on this machine: latency per forward pass and, where the machine
+can tell, power and energy (Intel RAPL through /sys/class/powercap, NVML on an NVIDIA GPU, jtop on
+a Jetson). Where no power source is readable the profile says so and stores null, never a guess.
+
+As the paper measured Table I: iterate over a set of real RGB images, warm up first, then repeat
+in randomised order over (network, image) pairs; latency is per pass (batch 1); energy per pass is
+the power counter integrated over the pass.
+"""
+
+from __future__ import annotations
+
+import glob
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from cadence_bullet.perception.network import SlimmableDepthNet
+
+
+class RaplMeter:
+    """Cumulative package energy from Intel RAPL (joules), summed over the readable packages."""
+
+    name = "intel-rapl (/sys/class/powercap)"
+
+    def __init__(self, zones: list[Path]):
+        self.zones = zones
+        self.ranges = [int((z / "max_energy_range_uj").read_text()) for z in zones]
+        self._last = [int((z / "energy_uj").read_text()) for z in zones]
+        self._total = 0
+
+    def joules(self) -> float:
+        for k, z in enumerate(self.zones):
+            now = int((z / "energy_uj").read_text())
+            self._total += (now - self._last[k]) % self.ranges[k]  # the counter wraps
+            self._last[k] = now
+        return self._total / 1e6
+
+
+class NvmlMeter:
+    name = "NVML (total energy counter)"
+
+    def __init__(self):
+        import pynvml
+
+        pynvml.nvmlInit()
+        self._nvml = pynvml
+        self._h = pynvml.nvmlDeviceGetHandleByIndex(0)
+        self._nvml.nvmlDeviceGetTotalEnergyConsumption(self._h)
+
+    def joules(self) -> float:
+        return self._nvml.nvmlDeviceGetTotalEnergyConsumption(self._h) / 1e3  # millijoules
+
+
+def find_power_meter(device: str) -> tuple[object | None, str]:
+    """The first readable power source for ``device`` and a sentence saying what was found."""
+    if device.startswith("cuda"):
+        try:
+            return NvmlMeter(), "NVML"
+        except Exception as e:  # noqa: BLE001 (any failure means: not readable here)
+            return None, f"no power source: NVML not readable ({type(e).__name__})"
+    zones = [Path(p) for p in sorted(glob.glob("/sys/class/powercap/intel-rapl:[0-9]"))]
+    try:
+        if zones:
+            return RaplMeter(zones), "Intel RAPL"
+    except OSError as e:
+        return None, f"no power source: RAPL present but not readable ({e.strerror})"
+    try:
+        import jtop  # noqa: F401
+
+        return None, "no power source: jtop is installed but the Jetson reader is not wired in yet"
+    except ImportError:
+        pass
+    return None, "no power source: no /sys/class/powercap (RAPL), no NVML device, no jtop"
+
+
+@dataclass
+class Measured:
+    alpha: int
+    rho: float
+    latencies_ms: list[float]
+    energy_mj: list[float]
+
+    @property
+    def size(self) -> float:
+        return self.alpha * self.rho
+
+
+def benchmark(networks: list[tuple[SlimmableDepthNet, float]], images: np.ndarray, device: str = "cpu",
+              warmup: int = 5, repeats: int = 3, seed: int = 0, meter=None) -> list[Measured]:
+    """Time every (network, rho) on every image, ``repeats`` times, in a seeded random order.
+
+    Args:
+        networks: (model, rho) pairs; a model may appear with several widths.
+        images: (N, H, W, 3) uint8.
+    """
+    x = torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).to(device)
+    results = [Measured(m.alpha, rho, [], []) for m, rho in networks]
+    for m, _ in networks:
+        m.to(device).eval()
+    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    with torch.no_grad():
+        for m, rho in networks:
+            m.set_width(rho)
+            for i in range(warmup):
+                m(x[i % len(x)][None])
+        order = [(k, i) for _ in range(repeats) for k in range(len(networks)) for i in range(len(x))]
+        np.random.default_rng(seed).shuffle(order)
+        for k, i in order:
+            m, rho = networks[k]
+            m.set_width(rho)
+            sync()
+            e0 = meter.joules() if meter else 0.0
+            t0 = time.perf_counter()
+            m(x[i][None])
+            sync()
+            dt = time.perf_counter() - t0
+            results[k].latencies_ms.append(1000 * dt)
+            if meter:
+                results[k].energy_mj.append(1000 * (meter.joules() - e0))
+    return results
+
+
+def profile_dict(results: list[Measured], device_name: str, power_note: str, method: str) -> dict:
+    rows = []
+    for r in sorted(results, key=lambda r: r.size):
+        lat = np.asarray(r.latencies_ms)
+        energy = float(np.mean(r.energy_mj)) if r.energy_mj else None
+        rows.append({"size": r.size, "alpha": r.alpha, "rho": r.rho, "passes": len(lat),
+                     "latency_ms": round(float(np.median(lat)), 3),
+                     "latency_p90_ms": round(float(np.percentile(lat, 90)), 3),
+                     "energy_mJ": None if energy is None else round(energy, 3),
+                     "power_mW": None if energy is None else round(energy / float(np.mean(lat)) * 1000, 1)})
+    return {"schema_version": 1, "device": device_name, "source": f"cadence_bullet.energy.benchmark; {power_note}",
+            "method": method, "rows": rows}
+
+
+def markdown_table(profile: dict) -> str:
+    fmt = lambda v, d: "n/a" if v is None else f"{v:.{d}f}"  # noqa: E731
+    lines = [f"Device: {profile['device']}  ", f"Power: {profile['source'].split('; ', 1)[-1]}", "",
+             "| size (alpha x rho) | alpha | rho | power [mW] | latency [ms] (median) | p90 [ms] | energy [mJ] |",
+             "|---|---|---|---|---|---|---|"]
+    for r in profile["rows"]:
+        lines.append(f"| {r['size']:g} | {r['alpha']} | {r['rho']:g} | {fmt(r['power_mW'], 0)} | "
+                     f"{fmt(r['latency_ms'], 2)} | {fmt(r['latency_p90_ms'], 2)} | {fmt(r['energy_mJ'], 1)} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_png(profile: dict, reference: dict | None = None) -> bytes:
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
+    sizes = [r["size"] for r in profile["rows"]]
+    a1.plot(sizes, [r["latency_ms"] for r in profile["rows"]], "o-", label=profile["device"])
+    if any(r["energy_mJ"] is not None for r in profile["rows"]):
+        a2.plot(sizes, [r["energy_mJ"] for r in profile["rows"]], "o-", label=profile["device"])
+    else:
+        a2.text(0.5, 0.5, f"{profile['device']}:\nno power source readable", ha="center", va="center",
+                transform=a2.transAxes, fontsize=9)
+    if reference:
+        rs = [r["size"] for r in reference["rows"]]
+        a1.plot(rs, [r["latency_ms"] for r in reference["rows"]], "s--", label=reference["device"])
+        a2.plot(rs, [r["energy_mJ"] for r in reference["rows"]], "s--", label=reference["device"])
+    for ax, label in ((a1, "latency per pass [ms]"), (a2, "energy per pass [mJ]")):
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("network size alpha x rho")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def benchmark_images(dataset: str | Path | None, n: int, height: int, width: int, seed: int = 0) -> np.ndarray:
+    """(n, H, W, 3) uint8 images: the first of a data set's test split, or procedural textures
+    (the world's brick, siding, grass, ...) resized, when no data set is given."""
+    import cv2
+
+    if dataset is not None:
+        from cadence_bullet.data.dataset import RGBDDataset
+
+        ds = RGBDDataset(dataset, "test")
+        imgs = [ds[i]["rgb"].permute(1, 2, 0).numpy() for i in range(min(n, len(ds)))]
+        return np.stack([cv2.resize(im, (width, height), interpolation=cv2.INTER_AREA) for im in imgs])
+    from cadence_bullet.world.textures import MATERIALS, draw_texture
+
+    names = sorted(MATERIALS)
+    rng = np.random.default_rng(seed)
+    out = [cv2.resize(draw_texture(names[int(rng.integers(len(names)))], 128, seed + i), (width, height))
+           for i in range(n)]
+    return np.stack(out)

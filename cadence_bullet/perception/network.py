@@ -1,0 +1,126 @@
+"""SlimmableDepthNet: the DGNLNet depth-branch shape with a runtime width rho.
+
+Hidden widths, for the static width constant alpha: encoder 4 x Conv(k4, s2, p1)
+3 -> a/8 -> a/4 -> a/2 -> a; middle 3 x Conv(k3) at a with dilation 2, 4, 2; decoder
+4 x ConvTranspose(k4, s2, p1) a -> a/2 -> a/4 -> a/8 -> a/8 with additive skips to the encoder
+features of equal width; head Conv3x3 (a/8) + Conv1x1 -> 1, sigmoid, times max_depth. Switchable
+batch norm + SELU after every hidden layer. At width rho every hidden layer keeps its first
+ceil(rho * C) channels; the RGB input and the depth output keep theirs. A static network is the
+same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from torch import nn
+
+from cadence_bullet.perception.slim import SlimConv2d, SlimConvTranspose2d, SwitchableBatchNorm2d, set_width
+
+RGB_MEAN = (0.485, 0.456, 0.406)
+RGB_STD = (0.229, 0.224, 0.225)
+
+
+class SlimmableDepthNet(nn.Module):
+    """Args:
+        alpha: static width constant (the widest hidden layers have alpha channels); >= 8.
+        rhos: widths the network is trained for, each in (0, 1].
+        max_depth: depth of the sigmoid's upper end, metres.
+
+    Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
+    """
+
+    def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0):
+        super().__init__()
+        if alpha < 8 or alpha % 8:
+            raise ValueError(f"alpha {alpha} must be a multiple of 8")
+        rhos = tuple(sorted({float(r) for r in rhos}, reverse=True))
+        if not rhos or not all(0.0 < r <= 1.0 for r in rhos):
+            raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
+        self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
+        a = self.alpha
+        bn = lambda c: SwitchableBatchNorm2d(c, rhos)  # noqa: E731
+        enc = [3, a // 8, a // 4, a // 2, a]
+        self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0) for i in range(4)])
+        self.enc_bn = nn.ModuleList([bn(c) for c in enc[1:]])
+        self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d) for d in (2, 4, 2)])
+        self.mid_bn = nn.ModuleList([bn(a) for _ in range(3)])
+        dec = [a, a // 2, a // 4, a // 8, a // 8]
+        self.dec = nn.ModuleList([SlimConvTranspose2d(dec[i], dec[i + 1], 4, 2, 1) for i in range(4)])
+        self.dec_bn = nn.ModuleList([bn(c) for c in dec[1:]])
+        self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1)
+        self.head_bn = bn(a // 8)
+        self.out = SlimConv2d(a // 8, 1, 1, slim_out=False)
+        self.act = nn.SELU()
+        self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
+        self.register_buffer("std", torch.tensor(RGB_STD).view(1, 3, 1, 1) * 255.0)
+        self.rho = rhos[0]
+
+    def set_width(self, rho: float) -> None:
+        set_width(self, rho)
+        self.rho = float(rho)
+
+    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
+        n, _, h, w = rgb.shape
+        x = (rgb.float() - self.mean) / self.std
+        ph, pw = (-h) % 16, (-w) % 16  # four stride-2 stages: pad to a multiple of 16, crop after
+        if ph or pw:
+            x = nn.functional.pad(x, (0, pw, 0, ph), mode="replicate")
+        skips = []
+        for conv, bn in zip(self.enc, self.enc_bn, strict=True):
+            x = self.act(bn(conv(x)))
+            skips.append(x)
+        for conv, bn in zip(self.mid, self.mid_bn, strict=True):
+            x = self.act(bn(conv(x)))
+        for i, (conv, bn) in enumerate(zip(self.dec, self.dec_bn, strict=True)):
+            x = self.act(bn(conv(x)))
+            if i < 3:  # decoder outputs a/2, a/4, a/8 meet encoder features of the same width
+                x = x + skips[2 - i]
+        x = self.act(self.head_bn(self.head(x)))
+        d = torch.sigmoid(self.out(x)) * self.max_depth
+        return d[:, :, :h, :w]
+
+    def config(self) -> dict:
+        return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth}
+
+
+def macs(alpha: int, rho: float, height: int, width: int) -> int:
+    """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
+    from cadence_bullet.perception.slim import active
+
+    h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
+    a = alpha
+    c = lambda ch: active(ch, rho)  # noqa: E731
+    total, chans = 0, [3, c(a // 8), c(a // 4), c(a // 2), c(a)]
+    for i in range(4):
+        total += (h >> (i + 1)) * (w >> (i + 1)) * chans[i] * chans[i + 1] * 16
+    total += 3 * (h >> 4) * (w >> 4) * c(a) * c(a) * 9
+    dec = [c(a), c(a // 2), c(a // 4), c(a // 8), c(a // 8)]
+    for i in range(4):
+        total += (h >> (4 - i)) * (w >> (4 - i)) * dec[i] * dec[i + 1] * 16
+    total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8))
+    return int(total)
+
+
+@torch.no_grad()
+def predict_depth(model: SlimmableDepthNet, rgb: np.ndarray | None, rho: float,
+                  shape: tuple[int, int] | None = None) -> np.ndarray:
+    """Depth (H, W) float32 metres from one uint8 (H, W, 3) image at width rho.
+
+    rho = 0 is the paper's skip: no image is needed (pass None), nothing runs, and the result is
+    a zero-filled map of ``shape``.
+    """
+    if rho == 0:
+        if shape is None:
+            raise ValueError("rho = 0 needs the output shape (no image is acquired)")
+        return np.zeros(shape, np.float32)
+    if rgb is None:
+        raise ValueError(f"rho {rho} needs an image")
+    was_training = model.training
+    model.eval()
+    model.set_width(rho)
+    out = model(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None])
+    model.train(was_training)
+    return out[0, 0].numpy()

@@ -1,0 +1,74 @@
+"""Add the depth network's predictions to the observation cache: for every cached view and every
+width of the model, the predicted depth (uint16 centimetres, like the ground truth) as another
+array under the cache's index (``chunk_K.pred_rho{rho}.npy``), so that the DQN trains with no
+network in the loop. Batched, resumable per chunk (a checksum sidecar per chunk and model)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from cadence_bullet.data.cache import Cache, chunk_name
+from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from cadence_bullet.perception.train import load_model
+
+
+def pred_array(rho: float) -> str:
+    return f"pred_rho{rho:g}"
+
+
+@torch.no_grad()
+def predict_views(net, rgb: np.ndarray, rho: float, batch: int = 64) -> np.ndarray:
+    """(N, H, W) uint16 cm predictions for (N, H, W, 3) uint8 images at width rho."""
+    net.eval()
+    net.set_width(rho)
+    out = np.empty(rgb.shape[:3], np.uint16)
+    for s in range(0, len(rgb), batch):
+        x = torch.from_numpy(np.ascontiguousarray(rgb[s:s + batch])).permute(0, 3, 1, 2)
+        out[s:s + batch] = np.round(net(x)[:, 0].numpy() * 100.0).astype(np.uint16)
+    return out
+
+
+def _complete(side: Path, chunk_dir: Path, k: int, names: list[str]) -> bool:
+    try:
+        sums = json.loads(side.read_text())["sha256"]
+        return all(sha256_file(chunk_dir / f"{chunk_name(k)}.{n}.npy") == sums[n] for n in names)
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: bool = True) -> dict:
+    """Write every width's predictions for every chunk; returns the manifest's predictions entry."""
+    from tqdm import tqdm
+
+    cache = Cache(cache_dir)
+    net = load_model(model_dir)
+    model_sha = sha256_file(Path(model_dir) / "best.safetensors")[:16]
+    names = [pred_array(r) for r in net.rhos]
+    chunk_dir = cache.folder / "chunks"
+    remove_stale_temp_files(chunk_dir)
+    done = 0
+    rgb = cache.array("rgb")
+    for k, entry in enumerate(tqdm(cache.manifest["chunks"], desc="predict", unit="chunk", disable=not progress)):
+        side = chunk_dir / f"{chunk_name(k)}.model-{model_sha}.json"
+        if _complete(side, chunk_dir, k, names):
+            continue
+        sums = {}
+        for n, r in zip(names, net.rhos, strict=True):
+            # arrays sit beside the chunk's rgb and depth so that Cache.array(name) finds them
+            data = npy_bytes(predict_views(net, np.asarray(rgb[k]), r))
+            atomic_write_bytes(chunk_dir / f"{chunk_name(k)}.{n}.npy", data)
+            sums[n] = sha256_bytes(data)
+        atomic_write_json(side, {"count": entry["count"], "sha256": sums})  # written last: the chunk is done
+        done += 1
+    info = {"model": str(model_dir), "model_sha256_16": model_sha, "rhos": list(net.rhos), "arrays": names,
+            "alpha": net.alpha, "unit": "cm"}
+    manifest = json.loads((cache.folder / "manifest.json").read_text())
+    manifest["predictions"][model_sha] = info
+    manifest["arrays"] = sorted(set(manifest["arrays"]) | set(names))
+    atomic_write_json(cache.folder / "manifest.json", manifest)
+    return {**info, "chunks_predicted_now": done}

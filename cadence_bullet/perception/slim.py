@@ -1,0 +1,108 @@
+"""Slimmable layers (Yu et al. 2018): convolutions that run on the first ceil(rho * C) channels of
+their weights, and switchable batch norm with one BatchNorm per width.
+
+``set_width(model, rho)`` sets the width of every slimmable layer in a model at once.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def active(channels: int, rho: float) -> int:
+    """Channels kept at width rho: ceil(rho * C), at least 1."""
+    return max(1, math.ceil(rho * channels - 1e-9))
+
+
+class _Slim(nn.Module):
+    """Mixin: a layer whose active input/output channel counts follow the model's width."""
+
+    def __init__(self, slim_in: bool, slim_out: bool):
+        super().__init__()
+        self.slim_in = slim_in
+        self.slim_out = slim_out
+        self.rho = 1.0
+
+    def _counts(self, in_ch: int, out_ch: int) -> tuple[int, int]:
+        return (active(in_ch, self.rho) if self.slim_in else in_ch,
+                active(out_ch, self.rho) if self.slim_out else out_ch)
+
+    def _sliced(self, weight: torch.Tensor, bias: torch.Tensor, w_index: tuple, o: int):
+        """The active part of the weights; at inference a contiguous copy is kept per width, so
+        a slimmed network runs as fast as a static one of that width (a strided slice does not)."""
+        if self.training or torch.is_grad_enabled():
+            return weight[w_index], bias[:o]
+        key = (tuple((s.start, s.stop) for s in w_index), weight._version, bias._version, weight.device)
+        cache = self.__dict__.setdefault("_inference_cache", {})
+        if key not in cache:
+            if len(cache) > 16:
+                cache.clear()
+            cache[key] = (weight[w_index].contiguous(), bias[:o].contiguous())
+        return cache[key]
+
+
+class SlimConv2d(_Slim):
+    """Conv2d over the first ceil(rho * C) channels; ``slim_in=False`` for the input layer (RGB),
+    ``slim_out=False`` for the output layer."""
+
+    def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
+                 dilation: int = 1, slim_in: bool = True, slim_out: bool = True):
+        super().__init__(slim_in, slim_out)
+        self.conv = nn.Conv2d(in_ch, out_ch, kernel_size, stride, padding, dilation)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        c = self.conv
+        i, o = self._counts(c.in_channels, c.out_channels)
+        w, b = self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
+        return F.conv2d(x, w, b, c.stride, c.padding, c.dilation)
+
+
+class SlimConvTranspose2d(_Slim):
+    def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
+                 slim_in: bool = True, slim_out: bool = True):
+        super().__init__(slim_in, slim_out)
+        self.conv = nn.ConvTranspose2d(in_ch, out_ch, kernel_size, stride, padding)
+
+    def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
+        c = self.conv
+        i, o = self._counts(c.in_channels, c.out_channels)
+        # ConvTranspose2d weights are (in, out, k, k)
+        w, b = self._sliced(c.weight, c.bias, (slice(0, i), slice(0, o)), o)
+        return F.conv_transpose2d(x, w, b, c.stride, c.padding)
+
+
+class SwitchableBatchNorm2d(nn.Module):
+    """One BatchNorm2d per width of ``rhos``; each keeps its own statistics."""
+
+    def __init__(self, channels: int, rhos: tuple[float, ...]):
+        super().__init__()
+        self.rhos = tuple(float(r) for r in rhos)
+        self.bns = nn.ModuleList([nn.BatchNorm2d(active(channels, r)) for r in self.rhos])
+        self.rho = max(self.rhos)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.bns[self.index(self.rho)](x)
+
+    def index(self, rho: float) -> int:
+        for k, r in enumerate(self.rhos):
+            if abs(r - rho) < 1e-9:
+                return k
+        raise ValueError(f"rho {rho} is not one of the network's widths {list(self.rhos)}")
+
+
+def set_width(model: nn.Module, rho: float) -> None:
+    """Set the width of every slimmable layer and switchable norm of ``model``.
+
+    Raises:
+        ValueError: rho is not one of the widths the model's switchable norms were built for.
+    """
+    for m in model.modules():
+        if isinstance(m, SwitchableBatchNorm2d):
+            m.index(rho)  # validate before changing anything
+    for m in model.modules():
+        if isinstance(m, (_Slim, SwitchableBatchNorm2d)):
+            m.rho = float(rho)

@@ -1,0 +1,207 @@
+"""Train the slimmable depth network: every optimizer step sums the L1 loss over all widths,
+largest first (optionally with in-place distillation from the full width), AdamW with weight
+decay, cosine learning rate, flips and colour jitter, validation each epoch, early stopping, the
+best checkpoint as safetensors plus a JSON config, TensorBoard logs, resumable after a kill.
+
+Output folder::
+
+    config.json          the network (alpha, rhos, max_depth), image size, training config, data set
+    best.safetensors     weights of the best validation epoch
+    last.pt              weights, optimizer, scheduler, epoch, counters (resume; weights_only load)
+    history.json         per-epoch losses and validation metrics
+    tb/                  TensorBoard events
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader
+
+from cadence_bullet.config import MDEConfig
+from cadence_bullet.errors import DatasetError
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.perception.metrics import DepthMetrics
+from cadence_bullet.perception.network import SlimmableDepthNet
+
+
+def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Tensor, depth: torch.Tensor,
+               distill: bool = False) -> dict[float, float]:
+    """One optimizer step: L1 (on depth / max_depth) summed over every width, largest first.
+
+    Args:
+        rgb: (N, 3, H, W) uint8 or float in [0, 255]; depth: (N, 1, H, W) metres.
+
+    Returns:
+        the loss of each width.
+    """
+    net.train()
+    opt.zero_grad(set_to_none=True)
+    scale = 1.0 / net.max_depth
+    losses, teacher = {}, None
+    for rho in net.rhos:  # sorted largest first
+        net.set_width(rho)
+        pred = net(rgb)
+        loss = (pred - depth).abs().mean() * scale
+        if distill and teacher is not None:
+            loss = loss + (pred - teacher).abs().mean() * scale
+        loss.backward()  # one backward per width keeps memory at one graph; gradients add up
+        if teacher is None:
+            teacher = pred.detach()
+        losses[rho] = float(loss.detach())
+    opt.step()
+    return losses
+
+
+def augment(rgb: torch.Tensor, depth: torch.Tensor, gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random horizontal flips and brightness/contrast/colour jitter (seeded)."""
+    n = rgb.shape[0]
+    flip = torch.rand(n, generator=gen) < 0.5
+    rgb, depth = rgb.float().clone(), depth.clone()
+    rgb[flip] = rgb[flip].flip(-1)
+    depth[flip] = depth[flip].flip(-1)
+    gain = 0.8 + 0.4 * torch.rand(n, 1, 1, 1, generator=gen)
+    tint = 0.92 + 0.16 * torch.rand(n, 3, 1, 1, generator=gen)
+    offset = 20.0 * (torch.rand(n, 1, 1, 1, generator=gen) - 0.5)
+    mean = rgb.mean(dim=(1, 2, 3), keepdim=True)
+    rgb = ((rgb - mean) * gain + mean) * tint + offset
+    return rgb.clamp(0, 255), depth
+
+
+def _batches(ds, batch_size: int, shuffle: bool, seed: int, limit: int = 0) -> DataLoader:
+    gen = torch.Generator().manual_seed(seed)
+    if limit and limit < len(ds):
+        idx = torch.randperm(len(ds), generator=gen)[:limit].tolist()
+        ds = torch.utils.data.Subset(ds, idx)
+    return DataLoader(ds, batch_size=batch_size, shuffle=shuffle, generator=gen, num_workers=0)
+
+
+@torch.no_grad()
+def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=None) -> dict[str, dict[str, float]]:
+    """Metrics per width over a data set (optionally only the samples where ``where(pose)`` holds)."""
+    net.eval()
+    out = {}
+    for rho in rhos or net.rhos:
+        net.set_width(rho)
+        m = DepthMetrics(max_depth=net.max_depth)
+        for batch in _batches(ds, batch_size, False, 0):
+            rgb, depth = batch["rgb"], batch["depth"]
+            if where is not None:
+                keep = where(batch["pose"])
+                if not keep.any():
+                    continue
+                rgb, depth = rgb[keep], depth[keep]
+            m.update(net(rgb), depth)
+        out[f"{rho:g}"] = m.compute()
+    return out
+
+
+def _save_checkpoint(path: Path, net, opt, sched, state: dict) -> None:
+    buf = io.BytesIO()
+    torch.save({"model": net.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+                **state}, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 0, progress: bool = True,
+              log=print) -> dict:
+    """Train (or resume training) into ``out``; returns the best validation metrics and epochs run."""
+    from safetensors.torch import save_file
+    from torch.utils.tensorboard import SummaryWriter
+    from tqdm import tqdm
+
+    from cadence_bullet.data.dataset import RGBDDataset
+
+    dataset, out = Path(dataset), Path(out)
+    train_ds, val_ds = RGBDDataset(dataset, "train"), RGBDDataset(dataset, "val")
+    if len(train_ds) == 0 or len(val_ds) == 0:
+        raise DatasetError(f"{dataset}: the train and val splits must both hold samples")
+    h, w = train_ds.manifest["image"]["height_px"], train_ds.manifest["image"]["width_px"]
+    config = {"network": {"alpha": cfg.alpha, "rhos": sorted(cfg.rhos, reverse=True), "max_depth": cfg.max_depth_m},
+              "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
+              "dataset": {"dir": str(dataset), "n_train": len(train_ds), "n_val": len(val_ds)}}
+    out.mkdir(parents=True, exist_ok=True)
+    cfg_path = out / "config.json"
+    if cfg_path.is_file():
+        old = json.loads(cfg_path.read_text())
+        if old.get("network") != config["network"] or old.get("train") != json.loads(json.dumps(config["train"])):
+            raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
+    atomic_write_json(cfg_path, config)
+
+    torch.manual_seed(seed)
+    net = SlimmableDepthNet(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
+    state = {"epoch": 0, "best_loss": math.inf, "best_epoch": -1, "bad_epochs": 0, "history": []}
+    last = out / "last.pt"
+    if last.is_file():
+        ck = torch.load(last, weights_only=True)
+        net.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        sched.load_state_dict(ck["scheduler"])
+        state = {k: ck[k] for k in state}
+        log(f"resuming {out} after epoch {state['epoch']}")
+    writer = SummaryWriter(str(out / "tb"))
+    gen = torch.Generator()
+    while state["epoch"] < cfg.epochs and state["bad_epochs"] < cfg.patience:
+        epoch = state["epoch"]
+        gen.manual_seed(seed * 1000 + epoch)
+        loader = _batches(train_ds, cfg.batch_size, True, seed * 1000 + epoch, cfg.max_train_images)
+        sums = {r: 0.0 for r in net.rhos}
+        steps = 0
+        for batch in tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress,
+                          leave=False):
+            rgb, depth = augment(batch["rgb"], batch["depth"], gen)
+            for r, v in train_step(net, opt, rgb, depth, cfg.distill).items():
+                sums[r] += v
+            steps += 1
+        sched.step()
+        val = evaluate(net, val_ds)
+        val_loss = float(np.mean([v["rmse"] for v in val.values()]))
+        train_loss = {f"{r:g}": s / max(steps, 1) for r, s in sums.items()}
+        for r, v in train_loss.items():
+            writer.add_scalar(f"train/l1_rho{r}", v, epoch)
+        for r, v in val.items():
+            writer.add_scalar(f"val/r2_rho{r}", v["r2"], epoch)
+            writer.add_scalar(f"val/rmse_rho{r}", v["rmse"], epoch)
+        writer.flush()
+        state["history"].append({"epoch": epoch + 1, "train_l1": train_loss, "val": val, "lr": sched.get_last_lr()[0]})
+        improved = val_loss < state["best_loss"]
+        if improved:
+            state.update(best_loss=val_loss, best_epoch=epoch + 1, bad_epochs=0)
+            buf = out / "best.safetensors"
+            save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(buf) + ".tmp")
+            Path(str(buf) + ".tmp").replace(buf)
+        else:
+            state["bad_epochs"] += 1
+        state["epoch"] = epoch + 1
+        _save_checkpoint(last, net, opt, sched, state)
+        atomic_write_json(out / "history.json", state["history"])
+        log(f"epoch {epoch + 1}: val R2 " + ", ".join(f"rho {r} {v['r2']:.4f}" for r, v in val.items())
+            + (" (best)" if improved else ""))
+    writer.close()
+    best = next(h for h in state["history"] if h["epoch"] == state["best_epoch"])
+    return {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "val": best["val"]}
+
+
+def load_model(folder: str | Path) -> SlimmableDepthNet:
+    """The best checkpoint of a trained model folder (safetensors + config.json)."""
+    from safetensors.torch import load_file
+
+    folder = Path(folder)
+    try:
+        cfg = json.loads((folder / "config.json").read_text())["network"]
+    except FileNotFoundError:
+        raise DatasetError(f"{folder / 'config.json'}: missing (train the model first)") from None
+    net = SlimmableDepthNet(cfg["alpha"], tuple(cfg["rhos"]), cfg["max_depth"])
+    weights = folder / "best.safetensors"
+    if not weights.is_file():
+        raise DatasetError(f"{weights}: missing (training has not finished an epoch)")
+    net.load_state_dict(load_file(str(weights)))
+    return net.eval()

@@ -1,0 +1,86 @@
+import json
+
+import pytest
+
+from cadence_bullet.cli import main
+from cadence_bullet.energy.profile import SHIPPED, load_profile, parse_profile
+from cadence_bullet.errors import ConfigError
+
+
+@pytest.fixture(scope="module")
+def jetson():
+    return load_profile("jetson-orin-nano")
+
+
+def test_shipped_table_is_the_papers(jetson):
+    assert jetson.sizes == (1, 2, 4, 8, 16, 32, 64, 128, 256)
+    c = jetson.cost(256, 1.0)
+    assert (c.power_mW, c.latency_ms, c.energy_mJ, c.acquired) == (17740, 117.1, 2078.1, True)
+    assert jetson.cost(256, 0.125).energy_mJ == 83.9  # size 32
+    assert jetson.cost(256, 1 / 64).energy_mJ == 34.1  # size 4
+
+
+def test_between_sizes_is_log_interpolated_and_monotone(jetson):
+    mid = jetson.cost(96, 1.0)  # between 64 and 128: half way in log2 is 90.5
+    assert 196.4 < mid.energy_mJ < 550.0 and 11.0 < mid.latency_ms < 30.0
+    assert jetson.cost(64 * 2**0.5, 1.0).energy_mJ == pytest.approx((196.4 + 550.0) / 2)
+    energies = [jetson.cost(s, 1.0).energy_mJ for s in (1, 1.5, 3, 6, 12, 24, 48, 96, 192, 256)]
+    assert energies == sorted(energies)
+
+
+def test_rho_zero_costs_nothing_and_acquires_nothing(jetson):
+    c = jetson.cost(256, 0.0)
+    assert (c.power_mW, c.latency_ms, c.energy_mJ, c.acquired) == (0.0, 0.0, 0.0, False)
+
+
+def test_outside_the_table_is_an_error(jetson):
+    with pytest.raises(ValueError, match="outside the profile"):
+        jetson.cost(512, 1.0)
+    with pytest.raises(ValueError, match="outside the profile"):
+        jetson.cost(256, 1 / 512)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda d: d.update(schema_version=2), "schema_version: expected 1"),
+    (lambda d: d.pop("rows"), "rows: expected a non-empty list"),
+    (lambda d: d["rows"][3].update(latency_ms=-1), r"rows\[3\].latency_ms: expected a positive number"),
+    (lambda d: d["rows"][0].update(energy_mJ="lots"), r"rows\[0\].energy_mJ: expected a non-negative number or null"),
+    (lambda d: d["rows"][0].update(power_mW=None), r"power_mW: must be null in every row or in none"),
+    (lambda d: d["rows"][1].update(size=1), "sizes must be unique"),
+    (lambda d: d.update(device=3), "device: expected a string"),
+])
+def test_malformed_profiles_name_the_field(tmp_path, edit, match):
+    data = json.loads((SHIPPED / "jetson-orin-nano.json").read_text())
+    edit(data)
+    f = tmp_path / "bad.json"
+    f.write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match=match) as e:
+        load_profile(f)
+    assert str(f) in str(e.value)
+
+
+def test_unknown_name_and_broken_json(tmp_path):
+    with pytest.raises(ConfigError, match="not found .*jetson-orin-nano"):
+        load_profile("raspberry-pi")
+    f = tmp_path / "t.json"
+    f.write_text('{"schema_version": 1, "rows": [')
+    with pytest.raises(ConfigError, match="not valid JSON"):
+        load_profile(f)
+    with pytest.raises(ConfigError, match="expected a JSON object"):
+        parse_profile([], f)
+
+
+def test_benchmark_writes_a_valid_profile_with_null_power(tmp_path, capsys):
+    out = tmp_path / "local.json"
+    assert main(["mde", "bench", "--alpha", "16", "--rhos", "1,0.5", "--images", "2", "--height", "36",
+                 "--width", "64", "--warmup", "1", "--repeats", "2", "--out", str(out)]) == 0
+    prof = load_profile(out)
+    assert prof.sizes == (8.0, 16.0) and all(t > 0 for t in prof.latency_ms)
+    data = json.loads(out.read_text())
+    assert [r["passes"] for r in data["rows"]] == [4, 4]
+    printed = capsys.readouterr().out
+    if "no power source" in printed:  # this machine: no RAPL, NVML or jtop
+        assert prof.power_mW == (None, None) and prof.energy_mJ == (None, None)
+    assert out.with_suffix(".md").read_text().startswith("Device:") and out.with_suffix(".png").stat().st_size > 0
+    assert prof.cost(16, 0.5).latency_ms == prof.latency_ms[0]
+    assert main(["mde", "bench", "--alpha", "12", "--out", str(out)]) == 2

@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+import torch
+
+from cadence_bullet.perception.network import SlimmableDepthNet, macs, predict_depth
+from cadence_bullet.perception.slim import SlimConv2d, SwitchableBatchNorm2d, active, set_width
+
+RHOS = (1.0, 0.5, 0.25, 0.125)
+
+
+def _rgb(n=2, h=36, w=64, seed=0):
+    return torch.from_numpy(np.random.default_rng(seed).integers(0, 256, (n, 3, h, w), dtype=np.uint8))
+
+
+@pytest.mark.parametrize("rho", RHOS)
+def test_output_shape_and_range_at_every_width(rho):
+    net = SlimmableDepthNet(64, RHOS, max_depth=255.0).eval()
+    net.set_width(rho)
+    out = net(_rgb(h=36, w=64))  # 36 is not a multiple of 16: padded and cropped
+    assert out.shape == (2, 1, 36, 64) and out.dtype == torch.float32
+    assert float(out.detach().min()) >= 0.0 and float(out.detach().max()) <= 255.0
+
+
+def test_slimmed_net_equals_a_standalone_smaller_net_with_the_same_weights():
+    torch.manual_seed(0)
+    big = SlimmableDepthNet(64, (1.0, 0.5)).eval()
+    small = SlimmableDepthNet(32, (1.0,)).eval()
+    sd = small.state_dict()
+    for name, w in big.state_dict().items():
+        if name.endswith("num_batches_tracked"):
+            continue
+        if ".bns.0." in name:  # the big net's full-width norms are not used at rho = 0.5
+            continue
+        target = name.replace(".bns.1.", ".bns.0.")
+        if target not in sd or name == target and ".bns." in name:
+            continue
+        t = sd[target]
+        sd[target] = w[tuple(slice(0, s) for s in t.shape)].clone()
+    small.load_state_dict(sd)
+    big.set_width(0.5)
+    x = _rgb()
+    assert torch.allclose(big(x), small(x), atol=1e-5)
+
+
+def test_switchable_batch_norm_keeps_separate_statistics():
+    net = SlimmableDepthNet(32, (1.0, 0.5)).train()
+    for rho in (1.0, 0.5):
+        net.set_width(rho)
+        net(_rgb(4, seed=int(rho * 10)))
+    bn = net.enc_bn[0]
+    assert bn.bns[0].running_mean.shape[0] == 4 and bn.bns[1].running_mean.shape[0] == 2
+    assert bn.bns[0].num_batches_tracked == 1 and bn.bns[1].num_batches_tracked == 1
+    assert not torch.allclose(bn.bns[0].running_mean[:2], bn.bns[1].running_mean)
+
+
+def test_unknown_width_is_a_clear_error():
+    net = SlimmableDepthNet(32, (1.0, 0.5))
+    with pytest.raises(ValueError, match=r"rho 0.3 is not one of the network's widths \[1.0, 0.5\]"):
+        net.set_width(0.3)
+    assert net.enc_bn[0].rho == 1.0  # nothing changed
+    with pytest.raises(ValueError, match="multiple of 8"):
+        SlimmableDepthNet(12)
+
+
+def test_state_dict_round_trip_is_exact(tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    a = SlimmableDepthNet(32, RHOS).eval()
+    save_file(a.state_dict(), tmp_path / "w.safetensors")
+    b = SlimmableDepthNet(32, RHOS).eval()
+    b.load_state_dict(load_file(tmp_path / "w.safetensors"))
+    x = _rgb()
+    for rho in RHOS:
+        a.set_width(rho)
+        b.set_width(rho)
+        assert torch.equal(a(x), b(x))
+
+
+def test_rho_zero_skips_everything():
+    net = SlimmableDepthNet(32, RHOS)
+    d = predict_depth(net, None, 0.0, shape=(36, 64))
+    assert d.shape == (36, 64) and not d.any()
+    with pytest.raises(ValueError, match="needs an image"):
+        predict_depth(net, None, 0.5)
+    d = predict_depth(net, np.zeros((36, 64, 3), np.uint8), 0.5)
+    assert d.shape == (36, 64) and d.min() > 0
+
+
+def test_width_helpers():
+    assert [active(64, r) for r in (1, 0.5, 1 / 64, 1 / 3)] == [64, 32, 1, 22]
+    conv = SlimConv2d(8, 8, 3, padding=1)
+    bn = SwitchableBatchNorm2d(8, (1.0, 0.5))
+    set_width(torch.nn.Sequential(conv, bn), 0.5)
+    assert conv(torch.zeros(1, 4, 5, 5)).shape == (1, 4, 5, 5)
+    assert macs(64, 0.5, 72, 128) < macs(64, 1.0, 72, 128) / 3

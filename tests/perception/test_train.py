@@ -1,0 +1,109 @@
+"""Training on the tiny data set: the pieces work together, resume after a kill, evaluation."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from cadence_bullet.cli import main
+from cadence_bullet.config import apply_overrides, get_preset
+from cadence_bullet.data.collect import collect_rgbd
+from cadence_bullet.perception.metrics import DepthMetrics
+from cadence_bullet.perception.network import SlimmableDepthNet
+from cadence_bullet.perception.train import load_model, train_mde, train_step
+
+
+@pytest.fixture(scope="module")
+def tiny_ds(tiny_world, tmp_path_factory):
+    out = tmp_path_factory.mktemp("mde") / "ds"
+    cfg = apply_overrides(get_preset("tiny"), {"collect": {"n_samples": 48, "shard_size": 16}})
+    collect_rgbd(tiny_world, out, cfg, seed=1, progress=False)
+    return out
+
+
+def test_metrics_definitions():
+    gt = torch.tensor([1.0, 2.0, 4.0, 8.0]).view(1, 1, 2, 2)
+    m = DepthMetrics()
+    m.update(gt, gt)
+    r = m.compute()
+    assert r["r2"] == 1.0 and r["abs_rel"] == 0 and r["delta1"] == 1.0
+    m = DepthMetrics()
+    m.update(gt * 1.3, gt)
+    r = m.compute()
+    assert r["abs_rel"] == pytest.approx(0.3) and r["delta1"] == 0 and r["delta2"] == 1.0
+    assert r["rmse_log"] == pytest.approx(np.log(1.3))
+    ss_res = float(((gt * 0.3) ** 2).sum())
+    ss_tot = float(((gt - gt.mean()) ** 2).sum())
+    assert r["r2"] == pytest.approx(1 - ss_res / ss_tot)
+
+
+def test_a_step_lowers_every_widths_loss():
+    torch.manual_seed(0)
+    net = SlimmableDepthNet(16, (1.0, 0.5))
+    opt = torch.optim.AdamW(net.parameters(), 5e-3)
+    x = torch.randint(0, 255, (4, 3, 32, 32), dtype=torch.uint8)
+    y = x.float().mean(1, keepdim=True) + 1  # a learnable target
+    first = train_step(net, opt, x, y)
+    for _ in range(30):
+        last = train_step(net, opt, x, y)
+    assert all(last[r] < first[r] for r in (1.0, 0.5))
+
+
+def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
+    cfg = get_preset("tiny").mde  # alpha 16, 2 epochs
+    full = train_mde(tiny_ds, tmp_path / "full", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert full["epochs"] == 2 and (tmp_path / "full" / "best.safetensors").is_file()
+
+    class Killed(Exception):
+        pass
+
+    def die_after_epoch_1(msg):
+        if msg.startswith("epoch 1:"):
+            raise Killed
+
+    with pytest.raises(Killed):
+        train_mde(tiny_ds, tmp_path / "resumed", cfg, seed=0, progress=False, log=die_after_epoch_1)
+    assert json.loads((tmp_path / "resumed" / "history.json").read_text())[-1]["epoch"] == 1
+    resumed = train_mde(tiny_ds, tmp_path / "resumed", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert resumed["epochs"] == 2
+    a = load_file(tmp_path / "full" / "best.safetensors")
+    b = load_file(tmp_path / "resumed" / "best.safetensors")
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-5) for k in a)
+
+    net = load_model(tmp_path / "full")
+    assert net.alpha == 16 and net.rhos == (1.0, 0.5, 0.25, 0.125)
+    assert main(["mde", "eval", "--model", str(tmp_path / "full")]) == 0
+    metrics = json.loads((tmp_path / "full" / "metrics.json").read_text())
+    assert set(metrics["test"]) == {"1", "0.5", "0.25", "0.125"} and "holdout_quadrant" in metrics
+    assert all(-10 < v["r2"] <= 1 for v in metrics["test"].values())
+    assert "R2" in capsys.readouterr().out
+    with pytest.raises(Exception, match="other settings"):
+        train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
+
+
+def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, tmp_path):
+    from cadence_bullet.data.cache import Cache, build_cache
+    from cadence_bullet.perception.network import predict_depth
+    from cadence_bullet.perception.predict import predict_into_cache
+
+    cfg = get_preset("tiny")
+    train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg.mde, {"epochs": 1}), progress=False, log=lambda *a: None)
+    build_cache(tiny_world, tmp_path / "c", cfg, progress=False)
+    info = predict_into_cache(tmp_path / "c", tmp_path / "m", progress=False)
+    assert info["chunks_predicted_now"] > 0 and info["arrays"] == ["pred_rho1", "pred_rho0.5", "pred_rho0.25",
+                                                                   "pred_rho0.125"]
+    cache = Cache(tmp_path / "c")
+    net = load_model(tmp_path / "m")
+    ix, iy = np.argwhere(cache.chunk[..., 0] >= 0)[3]
+    for rho, name in zip(net.rhos, info["arrays"], strict=True):
+        k, r = cache.locate(int(ix), int(iy), 2)
+        cached = cache.array(name)[k][r]
+        direct = predict_depth(net, np.asarray(cache.observe(int(ix), int(iy), 2).rgb), rho)
+        assert np.array_equal(cached, np.round(direct * 100).astype(np.uint16))
+    again = predict_into_cache(tmp_path / "c", tmp_path / "m", progress=False)
+    assert again["chunks_predicted_now"] == 0  # resumable: finished chunks are skipped
+    # the cache's own chunks are untouched: a rebuild renders nothing
+    assert build_cache(tiny_world, tmp_path / "c", cfg, progress=False)["rendered"] == 0
+    assert Cache(tmp_path / "c").manifest["predictions"]  # and the predictions stay registered
