@@ -9,6 +9,7 @@ STAMP := $(VENV)/.installed
 PRESET ?= quick
 SEED ?= 7
 WORLD := worlds/$(PRESET)-$(SEED)
+MODEL := runs/$(PRESET)-$(SEED)/mde-slim-I
 
 .PHONY: demo test lint bench clean install
 
@@ -25,7 +26,13 @@ demo: $(STAMP)
 	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out datasets/$(PRESET)-$(SEED) --workers 2
 	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out caches/$(PRESET)-$(SEED) --workers 2
 	$(PY) scripts/make_paths.py --preset $(PRESET) --world $(WORLD) --out $(WORLD)/paths
-	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths"
+	$(PY) scripts/train_mde.py --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out $(MODEL)
+	$(VENV)/bin/cadence mde eval --model $(MODEL)
+	$(VENV)/bin/cadence mde predict --cache caches/$(PRESET)-$(SEED) --model $(MODEL)
+	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out runs/mde-experiments-$(PRESET)
+	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
+	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths,"
+	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests
@@ -38,6 +45,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench world
 	$(PY) -m cadence_bullet.bench render
 	$(PY) -m cadence_bullet.bench cache
+	$(PY) -m cadence_bullet.bench mde
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

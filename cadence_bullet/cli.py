@@ -213,7 +213,8 @@ def cmd_mde_eval(args: argparse.Namespace) -> int:
     atomic_write_json(Path(args.model) / "metrics.json", metrics)
     for split in ("test", "holdout_quadrant"):
         for rho, m in metrics[split].items():
-            print(f"{split:16s} rho {rho:>6s}: R2 {m['r2']:.4f}  AbsRel {m['abs_rel']:.3f}  RMSE {m['rmse']:.2f} m  "
+            print(f"{split:16s} rho {rho:>6s}: R2 {m['r2']:.4f}  R2 w/o sky {m['r2_no_sky']:.4f}  "
+                  f"AbsRel {m['abs_rel']:.3f}  RMSE {m['rmse']:.2f} m  "
                   f"RMSElog {m['rmse_log']:.3f}  d1 {m['delta1']:.3f}  d2 {m['delta2']:.3f}  d3 {m['delta3']:.3f}")
     print(f"wrote {Path(args.model) / 'metrics.json'}")
     return 0
@@ -228,6 +229,23 @@ def cmd_mde_predict(args: argparse.Namespace) -> int:
     info = predict_into_cache(args.cache, args.model, progress=not args.quiet)
     print(f"{args.cache}: predictions of {args.model} at rho {info['rhos']} "
           f"({info['chunks_predicted_now']} chunks predicted now) as {', '.join(info['arrays'])}")
+    return 0
+
+
+def cmd_mde_experiments(args: argparse.Namespace) -> int:
+    import torch
+
+    from cadence_bullet.perception.experiments import run_experiments
+
+    torch.set_num_threads(args.threads)
+    cfg, seed = _mde_cfg(args)
+    alpha = cfg.mde.alpha
+    statics = tuple(a for a in (alpha // 8, alpha // 4, alpha // 2, alpha) if a >= 8)
+    dataset = args.dataset or Path("datasets") / f"{cfg.name}-{cfg.seed}"
+    out = args.out or Path("runs") / f"mde-experiments-{cfg.name}"
+    run_experiments(dataset, out, cfg.mde, statics, args.epochs_each, args.images_per_epoch, args.n_test, seed)
+    print((out / "finding.md").read_text().strip())
+    print(f"wrote {out}/r2_curves.png, r2_table.md, depth_examples.png, results.json")
     return 0
 
 
@@ -318,6 +336,16 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--threads", type=int, default=2)
     pr.add_argument("--quiet", action="store_true")
     pr.set_defaults(func=cmd_mde_predict)
+
+    ex = msub.add_parser("experiments", help="static vs slimmable configurations I and II: R2 curves and figures")
+    _add_config_args(ex)
+    ex.add_argument("--dataset", type=Path, default=None, help="default datasets/PRESET-SEED")
+    ex.add_argument("--out", type=Path, default=None, help="default runs/mde-experiments-PRESET")
+    ex.add_argument("--epochs-each", type=int, default=3, help="epochs per network")
+    ex.add_argument("--images-per-epoch", type=int, default=3000, help="training images per epoch (0: all)")
+    ex.add_argument("--n-test", type=int, default=2000, help="test images the curves are measured on")
+    ex.add_argument("--threads", type=int, default=2)
+    ex.set_defaults(func=cmd_mde_experiments)
     return parser
 
 

@@ -239,7 +239,7 @@ class MDEConfig:
     """Static width constant: the widest hidden layers have alpha channels."""
     rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)
     """Widths trained together (configuration I); every step sums the loss over all of them."""
-    epochs: int = 12
+    epochs: int = 6
     """Maximum training epochs."""
     batch_size: int = 16
     """Images per optimizer step."""
@@ -264,6 +264,14 @@ class MDEConfig:
 
 
 @dataclass(frozen=True)
+class EnergyConfig:
+    """Which energy profile prices a forward pass of the depth network (the reward's E(rho))."""
+
+    profile: str = "jetson-orin-nano"
+    """A shipped profile's name, a name under models/energy, or a path to a profile JSON."""
+
+
+@dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
 
@@ -278,6 +286,7 @@ class Preset:
     paths: PathsConfig = field(default_factory=PathsConfig)
     cache: CacheConfig = field(default_factory=CacheConfig)
     mde: MDEConfig = field(default_factory=MDEConfig)
+    energy: EnergyConfig = field(default_factory=EnergyConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:

@@ -28,7 +28,7 @@ def predict_views(net, rgb: np.ndarray, rho: float, batch: int = 64) -> np.ndarr
     net.set_width(rho)
     out = np.empty(rgb.shape[:3], np.uint16)
     for s in range(0, len(rgb), batch):
-        x = torch.from_numpy(np.ascontiguousarray(rgb[s:s + batch])).permute(0, 3, 1, 2)
+        x = torch.from_numpy(np.array(rgb[s:s + batch])).permute(0, 3, 1, 2)  # a writable copy of the memmap
         out[s:s + batch] = np.round(net(x)[:, 0].numpy() * 100.0).astype(np.uint16)
     return out
 

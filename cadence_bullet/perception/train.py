@@ -176,8 +176,10 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         if improved:
             state.update(best_loss=val_loss, best_epoch=epoch + 1, bad_epochs=0)
             buf = out / "best.safetensors"
-            save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(buf) + ".tmp")
-            Path(str(buf) + ".tmp").replace(buf)
+            tmp = Path(str(buf) + ".tmp")
+            save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp))
+            tmp.chmod(0o644)
+            tmp.replace(buf)
         else:
             state["bad_epochs"] += 1
         state["epoch"] = epoch + 1

@@ -84,3 +84,12 @@ def test_benchmark_writes_a_valid_profile_with_null_power(tmp_path, capsys):
     assert out.with_suffix(".md").read_text().startswith("Device:") and out.with_suffix(".png").stat().st_size > 0
     assert prof.cost(16, 0.5).latency_ms == prof.latency_ms[0]
     assert main(["mde", "bench", "--alpha", "12", "--out", str(out)]) == 2
+
+
+def test_profile_is_chosen_in_the_config(tmp_path):
+    from cadence_bullet.config import load_config
+
+    assert load_profile(load_config("quick").energy.profile).device == "NVIDIA Jetson Orin Nano"
+    f = tmp_path / "o.yaml"
+    f.write_text(f"energy:\n  profile: {SHIPPED / 'jetson-orin-nano.json'}\n")
+    assert load_profile(load_config("quick", f).energy.profile).sizes[-1] == 256

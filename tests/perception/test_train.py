@@ -107,3 +107,17 @@ def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, t
     # the cache's own chunks are untouched: a rebuild renders nothing
     assert build_cache(tiny_world, tmp_path / "c", cfg, progress=False)["rendered"] == 0
     assert Cache(tmp_path / "c").manifest["predictions"]  # and the predictions stay registered
+
+
+@pytest.mark.slow
+def test_experiments_write_every_figure(tiny_ds, tmp_path):
+    from cadence_bullet.perception.experiments import run_experiments
+
+    base = apply_overrides(get_preset("tiny").mde, {"alpha": 16})
+    res = run_experiments(tiny_ds, tmp_path / "x", base, statics=(8, 16), epochs=1, max_train_images=16, n_test=8,
+                          log=lambda *a: None)
+    assert set(res) == {"static-8", "static-16", "slim-I", "slim-II"}
+    assert set(res["slim-II"]["test"]) == {"1", "0.03125", "0.015625"}
+    for f in ("r2_curves.png", "depth_examples.png", "r2_table.md", "finding.md", "results.json"):
+        assert (tmp_path / "x" / f).stat().st_size > 100, f
+    assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
