@@ -121,6 +121,6 @@ def predict_depth(model: SlimmableDepthNet, rgb: np.ndarray | None, rho: float,
     was_training = model.training
     model.eval()
     model.set_width(rho)
-    out = model(torch.from_numpy(np.ascontiguousarray(rgb)).permute(2, 0, 1)[None])
+    out = model(torch.from_numpy(np.array(rgb, np.uint8)).permute(2, 0, 1)[None])  # a writable copy
     model.train(was_training)
     return out[0, 0].numpy()
