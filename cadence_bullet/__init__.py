@@ -3,7 +3,24 @@
 Stages (each a module, each a script in ``scripts/``):
     world  -> procedural neighbourhood (``cadence_bullet.world``)
     sim    -> PyBullet scene, cameras, range sensor, kinematic drone (``cadence_bullet.sim``)
-    data   -> RGB-D collection and its torch Dataset (``cadence_bullet.data``)
+    data   -> RGB-D collection, observation cache, A* episode sets, curriculum (``cadence_bullet.data``)
+    perception -> the slimmable depth network (``cadence_bullet.perception``)
+    energy -> energy profiles and the local benchmark (``cadence_bullet.energy``)
+    nav    -> the navigation-and-adaptation env and double DQN (``cadence_bullet.nav``)
+
+Importing the package registers the gymnasium env ``cadence_bullet/CadenceNav-v0``.
 """
 
 __version__ = "0.1.0"
+
+
+def _register_envs() -> None:
+    try:
+        import gymnasium
+    except ImportError:  # the env needs gymnasium; the other stages do not
+        return
+    if "cadence_bullet/CadenceNav-v0" not in gymnasium.registry:
+        gymnasium.register("cadence_bullet/CadenceNav-v0", entry_point="cadence_bullet.nav.env:CadenceNavEnv")
+
+
+_register_envs()

@@ -272,6 +272,45 @@ class EnergyConfig:
 
 
 @dataclass(frozen=True)
+class NavConfig:
+    """The navigation-and-adaptation environment."""
+
+    tau: int = 3
+    """Depth maps and pose vectors kept in the observation FIFO, newest first."""
+    policy_height_px: int = 36
+    """Height of the depth maps the policy sees (downsampled from the camera's), pixels."""
+    policy_width_px: int = 64
+    """Width of the depth maps the policy sees, pixels."""
+    rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125, 0.0)
+    """Widths the adaptive policy chooses from (0: skip the camera and the network)."""
+    initial_rho: float = 1.0
+    """Width used for the first observation of an episode."""
+    time_limit_factor_train: float = 4.0
+    """Episode limit = ceil(factor x A* length) steps, in training."""
+    time_limit_factor_eval: float = 8.0
+    """The same in evaluation."""
+    goal_reward: float = 40.0
+    """Reward at the goal."""
+    timeout_penalty: float = 10.0
+    """Penalty when the time limit is hit."""
+    step_penalty: float = 1.0
+    """Penalty every step."""
+    distance_scale_per_m: float = 0.01
+    """Weight of the distance to the target in the step reward, per metre (paper: 1)."""
+    energy_scale_per_mj: float = 0.001
+    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1)."""
+    egocentric_bearing: bool = True
+    """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
+
+    def __post_init__(self) -> None:
+        _check(self.tau >= 1, "nav.tau must be >= 1")
+        _check(self.policy_height_px >= 8 and self.policy_width_px >= 8, "nav policy resolution >= 8 px")
+        _check(len(self.rhos) > 0 and all(0 <= r <= 1 for r in self.rhos), "nav.rhos must be in [0, 1]")
+        _check(self.initial_rho in self.rhos, f"nav.initial_rho {self.initial_rho} is not one of nav.rhos")
+        _check(self.time_limit_factor_train > 0 and self.time_limit_factor_eval > 0, "nav time limits > 0")
+
+
+@dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
 
@@ -287,6 +326,7 @@ class Preset:
     cache: CacheConfig = field(default_factory=CacheConfig)
     mde: MDEConfig = field(default_factory=MDEConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
+    nav: NavConfig = field(default_factory=NavConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
@@ -309,6 +349,7 @@ PRESETS: dict[str, Preset] = {
         paths=PathsConfig(n_train=300, n_val=40, n_test=40, max_starts=5000),
         cache=CacheConfig(chunk_cells=8),
         mde=MDEConfig(alpha=16, epochs=2, batch_size=8, patience=2),
+        nav=NavConfig(policy_height_px=36, policy_width_px=64),
     ),
     "quick": Preset(
         name="quick",
@@ -324,6 +365,8 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.05,
                           body_half_width_m=1.05),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
+        nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
+                      egocentric_bearing=False),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -1,0 +1,1 @@
+"""Navigation and adaptation: the gymnasium env (and, next, the double DQN and its trainer)."""

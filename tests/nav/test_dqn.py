@@ -1,0 +1,47 @@
+from types import SimpleNamespace
+
+import numpy as np
+import torch as th
+
+from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
+from cadence_bullet.nav.env import CadenceNavEnv
+
+
+def _model(env, **kw):
+    return DoubleDQN("MultiInputPolicy", env, learning_starts=50, buffer_size=2000, batch_size=16,
+                     policy_kwargs=dict(features_extractor_class=DepthStackExtractor, net_arch=[64, 64]),
+                     seed=0, verbose=0, **kw)
+
+
+def test_double_dqn_target_uses_the_online_argmax(nav_data):
+    cache, paths, cfg = nav_data
+    model = _model(CadenceNavEnv(cache, paths, cfg, mode="static"))
+    n = model.action_space.n
+    online = th.zeros(2, n)
+    online[:, 3] = 5.0  # the online network prefers action 3
+    target = th.zeros(2, n)
+    target[:, 3] = 1.0
+    target[:, 7] = 10.0  # the target network would pick 7 (vanilla DQN's max)
+    model.q_net = lambda obs: online  # noqa: E731
+    model.q_net_target = lambda obs: target  # noqa: E731
+    batch = SimpleNamespace(next_observations=None, rewards=th.tensor([[1.0], [2.0]]), dones=th.tensor([[0.0], [1.0]]),
+                            discounts=None)
+    y = model.target_q_values(batch)
+    assert th.allclose(y, th.tensor([[1.0 + model.gamma * 1.0], [2.0]]))  # not 1 + gamma * 10
+
+
+def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = _model(env, train_freq=4, target_update_interval=100)
+    model.learn(total_timesteps=600)
+    model.save(tmp_path / "m.zip")
+    loaded = DoubleDQN.load(tmp_path / "m.zip", env=env)
+    obs, _ = env.reset(seed=1)
+    batch = {k: th.as_tensor(v[None]) for k, v in obs.items()}
+    with th.no_grad():
+        assert th.allclose(model.q_net(batch), loaded.q_net(batch))
+    a1, _ = model.predict(obs, deterministic=True)
+    a2, _ = loaded.predict(obs, deterministic=True)
+    assert int(a1) == int(a2) and 0 <= int(a1) < env.action_space.n
+    assert np.isfinite(model.logger.name_to_value.get("train/loss", 0.0))

@@ -1,0 +1,99 @@
+import math
+import warnings
+
+import pytest
+
+from cadence_bullet.data.paths import PathSet
+from cadence_bullet.nav.env import CadenceNavEnv
+
+
+@pytest.fixture
+def env(nav_data):
+    cache, paths, cfg = nav_data
+    return CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+
+
+@pytest.mark.parametrize("mode", ["adaptive", "static", "ground_truth"])
+def test_env_checkers_pass_without_warnings(nav_data, mode):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    cache, paths, cfg = nav_data
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(CadenceNavEnv(cache, paths, cfg, mode=mode), skip_render_check=True)
+        sb3_check_env(CadenceNavEnv(cache, paths, cfg, mode=mode), warn=True)
+
+
+def test_action_decoding_and_spaces(env, nav_data):
+    _, _, cfg = nav_data
+    n_motion = 2 + 3 * len(cfg.drone.move_magnitudes_m)
+    assert env.action_space.n == len(cfg.nav.rhos) * n_motion
+    assert env.decode(0) == (0, 1.0) and env.decode(n_motion + 3) == (3, 0.5)
+    assert env.decode(env.action_space.n - 1) == (n_motion - 1, 0.0)
+    obs, _ = env.reset(seed=0)
+    assert obs["depth"].shape == (3, 36, 64) and obs["vec"].shape == (12,)
+    assert obs["depth"][0].any() and not obs["depth"][1:].any()  # zero-filled before tau steps
+    assert (obs["vec"][:4] >= 0.1).all() and not obs["vec"][4:].any()
+
+
+def test_rho_zero_acquires_nothing_and_costs_nothing(env, nav_data):
+    _, _, cfg = nav_data
+    n_motion = env.n_motion
+    env.reset(seed=0)
+    skip = (len(cfg.nav.rhos) - 1) * n_motion  # rho 0 with the first motion action (a rotation)
+    obs, reward, *_, info = env.step(skip)
+    assert info["rho"] == 0.0 and not info["acquired"] and info["energy_mJ"] == 0.0
+    assert not obs["depth"][0].any() and obs["depth"][1].any()  # the FIFO shifted, newest first
+    _, _, _, _, info = env.step(0)  # rho 1 costs the profile's energy for alpha 16
+    assert info["acquired"] and info["energy_mJ"] == pytest.approx(env.profile.cost(env.alpha, 1.0).energy_mJ)
+
+
+def test_replaying_astar_reaches_the_goal_and_val_covers_every_path(env, nav_data):
+    _, paths, cfg = nav_data
+    val = PathSet.load(paths / "val.npz")
+    for i in range(len(val)):
+        obs, info = env.reset(options={"split": "val"})
+        assert info["path_id"] == ("val", i)
+        for a in val.actions_of(i):
+            obs, reward, terminated, truncated, info = env.step(int(a))  # rho 1 for every step
+            if terminated:
+                break
+        assert terminated and not truncated and reward == cfg.nav.goal_reward
+        assert info["is_success"] and info["termination_reason"] == "goal" and info["steps"] == val.length[i]
+
+
+def test_time_limit_and_step_reward(nav_data):
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="ground_truth")
+    env.reset(options={"split": "test", "index": 0})
+    limit = math.ceil(cfg.nav.time_limit_factor_eval * int(PathSet.load(paths / "test.npz").length[0]))
+    rewards = []
+    for _ in range(limit):
+        _, r, terminated, truncated, info = env.step(0)  # rotating in place never arrives
+        rewards.append(r)
+    assert truncated and not terminated and info["termination_reason"] == "time_limit"
+    assert rewards[-1] == -cfg.nav.timeout_penalty
+    x, y = info["position"]
+    assert all(r < -cfg.nav.step_penalty for r in rewards[:-1])  # distance term, no energy (ground truth)
+    assert info["energy_mJ"] == 0.0
+
+
+def test_curriculum_state_round_trip_through_the_env(env):
+    for _ in range(5):
+        env.reset()
+    state = env.curriculum_state()
+    ids = [env.reset()[1]["path_id"] for _ in range(5)]
+    env.set_curriculum_state(state)
+    assert [env.reset()[1]["path_id"] for _ in range(5)] == ids
+
+
+def test_registered_with_gymnasium(nav_data):
+    import gymnasium
+
+    import cadence_bullet  # noqa: F401
+
+    cache, paths, cfg = nav_data
+    env = gymnasium.make("cadence_bullet/CadenceNav-v0", cache_dir=cache, paths_dir=paths, cfg=cfg)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
