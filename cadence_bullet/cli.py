@@ -249,6 +249,57 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
     return 0
 
 
+def _nav_inputs(args: argparse.Namespace) -> tuple[Path, Path]:
+    world = Path(args.world)
+    return (args.cache or Path("caches") / world.name), (args.paths or world / "paths")
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    import torch
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.train import train_policy
+
+    torch.set_num_threads(args.threads)
+    cfg, seed = _config(args)
+    if args.rhos is not None:
+        cfg = apply_overrides(cfg, {"nav": {"rhos": list(args.rhos), "initial_rho": max(args.rhos)}})
+    if args.timesteps is not None:
+        cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
+    cache, paths = _nav_inputs(args)
+    r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
+                     progress=not args.quiet)
+    t = r["test"]
+    print(f"{args.out}: {r['timesteps']} steps, best validation success {r['best_val_success']:.3f}; test success "
+          f"{t['success_rate']:.3f}, mean energy {t['mean_energy_mJ']:.1f} mJ, mean steps {t['mean_steps']:.1f}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    import json
+
+    from cadence_bullet.config import load_config
+    from cadence_bullet.fsutil import atomic_write_json
+    from cadence_bullet.nav.dqn import DoubleDQN
+    from cadence_bullet.nav.env import CadenceNavEnv
+    from cadence_bullet.nav.evaluate import evaluate_policy
+
+    run = Path(args.run)
+    try:
+        c = json.loads((run / "config.json").read_text())
+    except FileNotFoundError:
+        from cadence_bullet.errors import DatasetError
+
+        raise DatasetError(f"{run / 'config.json'}: missing (not a training run folder)") from None
+    cfg = load_config(args.preset, args.config)
+    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"])
+    model = DoubleDQN.load(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"))
+    summary, records = evaluate_policy(model, env, args.split)
+    atomic_write_json(run / f"eval_{args.split}.json", {"summary": summary, "paths": records})
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
 def _alpha(a: float) -> int:
     from cadence_bullet.errors import ConfigError
 
@@ -346,6 +397,26 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--n-test", type=int, default=2000, help="test images the curves are measured on")
     ex.add_argument("--threads", type=int, default=2)
     ex.set_defaults(func=cmd_mde_experiments)
+
+    tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
+    _add_config_args(tr)
+    tr.add_argument("--world", type=Path, required=True, help="world folder (its cache and paths are found)")
+    tr.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
+    tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
+    tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
+    tr.add_argument("--rhos", type=_floats, default=None, help="adaptive widths, e.g. 1,0.5,0.25,0.125,0")
+    tr.add_argument("--static-rho", type=float, default=1.0, help="width of the static pipeline")
+    tr.add_argument("--timesteps", type=int, default=None)
+    tr.add_argument("--out", type=Path, required=True)
+    tr.add_argument("--threads", type=int, default=2)
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=cmd_train)
+
+    ev2 = sub.add_parser("evaluate", help="evaluate a trained policy on every path of a split")
+    _add_config_args(ev2)
+    ev2.add_argument("--run", type=Path, required=True)
+    ev2.add_argument("--split", choices=("val", "test"), default="test")
+    ev2.set_defaults(func=cmd_evaluate)
     return parser
 
 

@@ -311,6 +311,53 @@ class NavConfig:
 
 
 @dataclass(frozen=True)
+class DQNConfig:
+    """The double DQN and its training schedule."""
+
+    total_timesteps: int = 200000
+    """Environment steps to train for."""
+    learning_rate: float = 5e-4
+    """Adam learning rate."""
+    gamma: float = 0.95
+    """Discount factor (the reference release: 0.99)."""
+    buffer_size: int = 100000
+    """Replay buffer transitions."""
+    batch_size: int = 32
+    """Transitions per gradient step."""
+    learning_starts: int = 1000
+    """Steps of random actions before learning."""
+    train_freq: int = 4
+    """Environment steps between gradient steps."""
+    target_update_interval: int = 1000
+    """Steps between target-network updates."""
+    exploration_steps: int = 30000
+    """Steps over which epsilon falls from 1 to exploration_final_eps."""
+    exploration_final_eps: float = 0.05
+    """Final epsilon."""
+    net_arch: tuple[int, ...] = (128, 128, 128)
+    """Hidden layers of the Q head after the features extractor."""
+    burn_in_episodes: int = 1000
+    """Curriculum: episodes on the first level."""
+    level_up_episodes: int = 1000
+    """Curriculum: episodes between level-ups (fixed schedule)."""
+    level_up_success: float = 0.0
+    """Curriculum: level up when the current level's training success reaches this (0: fixed schedule)."""
+    val_every_episodes: int = 2000
+    """Validation period, training episodes."""
+    val_paths: int = 200
+    """Validation paths evaluated each time."""
+    patience: int = 10
+    """Validations without improvement before stopping."""
+    checkpoint_steps: int = 20000
+    """Steps between resumable checkpoints (model, replay buffer, curriculum, counters)."""
+
+    def __post_init__(self) -> None:
+        _check(self.total_timesteps > 0 and self.batch_size > 0 and self.buffer_size > 0, "dqn sizes must be > 0")
+        _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
+        _check(0 <= self.level_up_success <= 1, "dqn.level_up_success must be in [0, 1]")
+
+
+@dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
 
@@ -327,6 +374,7 @@ class Preset:
     mde: MDEConfig = field(default_factory=MDEConfig)
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     nav: NavConfig = field(default_factory=NavConfig)
+    dqn: DQNConfig = field(default_factory=DQNConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
@@ -350,6 +398,9 @@ PRESETS: dict[str, Preset] = {
         cache=CacheConfig(chunk_cells=8),
         mde=MDEConfig(alpha=16, epochs=2, batch_size=8, patience=2),
         nav=NavConfig(policy_height_px=36, policy_width_px=64),
+        dqn=DQNConfig(total_timesteps=600, learning_starts=100, buffer_size=2000, target_update_interval=100,
+                      exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
+                      val_every_episodes=10, val_paths=5, checkpoint_steps=200),
     ),
     "quick": Preset(
         name="quick",
@@ -367,6 +418,8 @@ PRESETS: dict[str, Preset] = {
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
+        dqn=DQNConfig(total_timesteps=50_000_000, gamma=0.99, burn_in_episodes=10000, level_up_episodes=10000,
+                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -225,3 +225,10 @@ class CadenceNavEnv(gym.Env):
 
     def set_curriculum_state(self, state: dict) -> None:
         self.sampler.load_state_dict(state)
+
+    def set_curriculum_unlocked(self, unlocked: int) -> None:
+        """Let a trainer drive the schedule: set the highest unlocked level (an index into the
+        non-empty levels); the env's own sampler then only draws 70 / 30 or uniform."""
+        self.sampler.level_up_episodes = 1 << 62  # the trainer's schedule rules
+        self.sampler.burn_in_episodes = 1 << 62
+        self.sampler.unlocked = int(unlocked)

@@ -1,6 +1,7 @@
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 import torch as th
 
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
@@ -45,3 +46,28 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
     a2, _ = loaded.predict(obs, deterministic=True)
     assert int(a1) == int(a2) and 0 <= int(a1) < env.action_space.n
     assert np.isfinite(model.logger.name_to_value.get("train/loss", 0.0))
+
+
+@pytest.mark.slow
+def test_train_policy_smoke_and_resume(nav_data, tmp_path):
+    """The pieces work together on the tiny preset (not that it learns): curriculum pushed to the
+    env, validation, checkpoints, best model, test evaluation; a rerun resumes at the end."""
+    import json
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.train import train_policy
+
+    cache, paths, cfg = nav_data
+    r = train_policy(cache, paths, tmp_path / "run", cfg, "adaptive", seed=0)
+    assert r["timesteps"] >= cfg.dqn.total_timesteps and r["validations"] >= 1
+    for f in ("checkpoint.zip", "replay_buffer.pkl", "state.json", "best_model.zip", "test.json", "validation.json"):
+        assert (tmp_path / "run" / f).is_file(), f
+    test = json.loads((tmp_path / "run" / "test.json").read_text())
+    assert test["summary"]["paths"] == 40 and 0.0 <= test["summary"]["success_rate"] <= 1.0
+    rec = test["paths"][0]
+    assert len(rec["rhos"]) == len(rec["actions"]) + 1 == len(rec["trajectory"])
+    state = json.loads((tmp_path / "run" / "state.json").read_text())
+    assert state["curriculum"]["episodes"] > 0
+    longer = apply_overrides(cfg, {"dqn": {"total_timesteps": 800}})
+    r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
+    assert 800 <= r2["timesteps"] < 1200

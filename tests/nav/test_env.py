@@ -97,3 +97,15 @@ def test_registered_with_gymnasium(nav_data):
     env = gymnasium.make("cadence_bullet/CadenceNav-v0", cache_dir=cache, paths_dir=paths, cfg=cfg)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(obs)
+
+
+def test_baselines_run_on_every_path(nav_data):
+    from cadence_bullet.nav.evaluate import GreedyPolicy, RandomPolicy, evaluate_policy
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    greedy, records = evaluate_policy(GreedyPolicy(env), env, "test")
+    rand, _ = evaluate_policy(RandomPolicy(env, seed=0), env, "test")
+    assert greedy["paths"] == rand["paths"] == 40 and len(records) == 40
+    assert greedy["success_rate"] >= rand["success_rate"]
+    assert all(r["rhos"][1:] == [1.0] * r["steps"] for r in records)  # greedy perceives at full width

@@ -1,0 +1,73 @@
+"""SB3 callbacks: the curriculum across vectorised envs, and periodic validation with early
+stopping and the best checkpoint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from stable_baselines3.common.callbacks import BaseCallback
+
+from cadence_bullet.data.curriculum import CurriculumSampler
+from cadence_bullet.nav.env import CadenceNavEnv
+from cadence_bullet.nav.evaluate import evaluate_policy
+
+
+class CurriculumCallback(BaseCallback):
+    """Owns the schedule (burn-in, level-up every N episodes or on success, counted over all envs)
+    and pushes the highest unlocked level to every env through ``env_method``, so that it works
+    with SubprocVecEnv; each env keeps drawing 70 / 30 from its own seeded sampler."""
+
+    def __init__(self, schedule: CurriculumSampler, verbose: int = 0):
+        super().__init__(verbose)
+        self.schedule = schedule
+        self._pushed = -1
+
+    def _on_training_start(self) -> None:
+        self._push()
+
+    def _push(self) -> None:
+        if self.schedule.unlocked != self._pushed:
+            self.training_env.env_method("set_curriculum_unlocked", self.schedule.unlocked)
+            self._pushed = self.schedule.unlocked
+            self.logger.record("curriculum/level", self.schedule.level)
+
+    def _on_step(self) -> bool:
+        for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+            if done:
+                self.schedule.sample()  # counts the episode and applies the fixed schedule
+                self.schedule.report(self.schedule.level if info.get("level") is None else info["level"],
+                                     bool(info.get("is_success")))
+        self._push()
+        return True
+
+
+class ValidationCallback(BaseCallback):
+    """Every ``every_episodes`` training episodes: evaluate on the validation paths, log
+    eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, keep the best model, and stop after
+    ``patience`` evaluations without a better success rate."""
+
+    def __init__(self, eval_env: CadenceNavEnv, out: Path, every_episodes: int, n_paths: int | None = None,
+                 patience: int = 10, verbose: int = 0):
+        super().__init__(verbose)
+        self.eval_env, self.out = eval_env, Path(out)
+        self.every, self.n_paths, self.patience = every_episodes, n_paths, patience
+        self.episodes = 0
+        self.best = -1.0
+        self.bad = 0
+        self.history: list[dict] = []
+
+    def _on_step(self) -> bool:
+        self.episodes += int(sum(self.locals["dones"]))
+        if self.episodes < (len(self.history) + 1) * self.every:
+            return True
+        summary, _ = evaluate_policy(self.model, self.eval_env, "val", self.n_paths)
+        summary.update(timesteps=self.num_timesteps, episodes=self.episodes)
+        self.history.append(summary)
+        for k in ("success_rate", "mean_energy_mJ", "mean_steps"):
+            self.logger.record(f"eval/{k}", summary[k])
+        if summary["success_rate"] > self.best:
+            self.best, self.bad = summary["success_rate"], 0
+            self.model.save(self.out / "best_model.zip")
+        else:
+            self.bad += 1
+        return self.bad < self.patience

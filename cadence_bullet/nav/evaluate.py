@@ -1,0 +1,76 @@
+"""Evaluate a policy on a fixed path list: every path exactly once, deterministic actions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cadence_bullet.nav.env import CadenceNavEnv
+
+
+def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None) -> tuple[dict, list]:
+    """Run ``model`` (anything with ``predict(obs, deterministic=True)``) on the split's paths.
+
+    Returns:
+        summary (success rate, per level, mean energy / steps / acquisitions / latency) and one
+        record per path (success, steps, energy, the rho and action sequences, the trajectory).
+    """
+    paths = env.paths[split]
+    n = len(paths) if n_paths is None else min(n_paths, len(paths))
+    records = []
+    for i in range(n):
+        obs, info = env.reset(options={"split": split, "index": i})
+        rec = {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
+               "rhos": [info["rho"]], "trajectory": [info["position"]], "energy_mJ": info["energy_mJ"],
+               "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"])}
+        done = False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(int(action))
+            done = terminated or truncated
+            rec["actions"].append(int(action))
+            rec["rhos"].append(info["rho"])
+            rec["trajectory"].append(info["position"])
+            rec["energy_mJ"] += info["energy_mJ"]
+            rec["latency_ms"] += info["latency_ms"]
+            rec["acquisitions"] += int(info["acquired"])
+        rec.update(success=bool(info["is_success"]), steps=info["steps"], reason=info["termination_reason"])
+        records.append(rec)
+    levels = sorted({r["level"] for r in records})
+    summary = {"split": split, "paths": n, "success_rate": float(np.mean([r["success"] for r in records])),
+               "success_per_level": {lv: float(np.mean([r["success"] for r in records if r["level"] == lv]))
+                                     for lv in levels},
+               "mean_energy_mJ": float(np.mean([r["energy_mJ"] for r in records])),
+               "mean_steps": float(np.mean([r["steps"] for r in records])),
+               "mean_acquisitions": float(np.mean([r["acquisitions"] for r in records])),
+               "mean_latency_ms": float(np.mean([r["latency_ms"] for r in records]))}
+    return summary, records
+
+
+class RandomPolicy:
+    """Uniform random actions (a baseline)."""
+
+    def __init__(self, env: CadenceNavEnv, seed: int = 0):
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.space.sample(), None
+
+
+class GreedyPolicy:
+    """'Move towards the goal': the motion action whose end cell is nearest the target (ties: the
+    lower action index), perceiving at the largest width. Reads the env's state, not the
+    observation: a privileged baseline, as in the reference calibration."""
+
+    def __init__(self, env: CadenceNavEnv):
+        self.env = env
+
+    def predict(self, obs, deterministic: bool = True):
+        env, s = self.env, self.env._state
+        best, best_d = 0, float("inf")
+        for a in range(env.n_motion):
+            ix, iy, _, _, _ = env.motion.step(s["ix"], s["iy"], s["h"], a)
+            d = (ix - s["tx"]) ** 2 + (iy - s["ty"]) ** 2
+            if d < best_d:
+                best, best_d = a, d
+        return best, None  # in adaptive mode index `best` pairs the motion with rhos[0], the largest
