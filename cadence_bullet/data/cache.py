@@ -13,7 +13,7 @@ observations up. Folder layout::
 
 Chunks are square blocks of ``chunk_cells`` cells, rendered in parallel (identical output for any
 number of workers) and skipped on a rerun when their checksums match. Later stages add arrays
-under the same index (``chunk_00000.pred_rho0.5.npy`` for the depth network's predictions).
+under the same index (``chunk_00000.pred-<model>-rho0.5.npy`` for a depth network's predictions).
 """
 
 from __future__ import annotations
@@ -149,7 +149,8 @@ def build_cache(world_dir: str | Path, out: str | Path, cfg: Preset, progress: b
                 "depth": {"dtype": "uint16", "unit": "cm", "kind": cfg.camera.depth_kind},
                 "n_views": total, "n_free_cells": int((~occupied).sum()), "n_chunks": len(chunks),
                 "arrays": sorted(set(ARRAYS) | set(old.get("arrays", []))),  # keep arrays added later
-                "predictions": old.get("predictions", {}), "bytes": size, "chunks": entries}
+                "predictions": old.get("predictions", {}), "latest_predictions": old.get("latest_predictions"),
+                "bytes": size, "chunks": entries}
     atomic_write_json(out / "manifest.json", manifest)
     return {"n_views": total, "n_chunks": len(chunks), "rendered": rendered, "bytes": size}
 

@@ -42,6 +42,7 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import PathSet
 from cadence_bullet.energy.profile import load_profile
 from cadence_bullet.errors import ConfigError
+from cadence_bullet.perception.predict import pred_array
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, GridMotion
 
 MODES = ("adaptive", "static", "ground_truth")
@@ -61,12 +62,15 @@ class CadenceNavEnv(gym.Env):
         static_rho: the width a static pipeline runs at (static mode).
         split: default episode source: 'train' (curriculum) or 'val' / 'test' (in order).
         seed: seed of the curriculum sampler.
+        model: which model's predictions to use (its 16-hex sha in the cache manifest); default the
+            latest added.
     """
 
     metadata = {"render_modes": []}
 
     def __init__(self, cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
-                 static_rho: float = 1.0, split: str = "train", seed: int = 0, curriculum: dict | None = None):
+                 static_rho: float = 1.0, split: str = "train", seed: int = 0, curriculum: dict | None = None,
+                 model: str | None = None):
         super().__init__()
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
@@ -81,7 +85,14 @@ class CadenceNavEnv(gym.Env):
         self.paths = {s: PathSet.load(Path(paths_dir) / f"{s}.npz") for s in ("train", "val", "test")}
         self.profile = load_profile(cfg.energy.profile)
         preds = self.cache.manifest.get("predictions", {})
-        self.alpha = next(iter(preds.values()))["alpha"] if preds else cfg.mde.alpha
+        self.model_sha = model or self.cache.manifest.get("latest_predictions")
+        if mode != "ground_truth":
+            if self.model_sha not in preds:
+                raise ConfigError(f"{cache_dir}: no depth-network predictions {self.model_sha or ''} in the cache "
+                                  "(run cadence mde predict first)")
+            self.alpha = preds[self.model_sha]["alpha"]
+        else:
+            self.alpha = cfg.mde.alpha
         if mode == "adaptive":
             self.rhos = tuple(float(r) for r in self.nav.rhos)
             self.action_space = spaces.Discrete(len(self.rhos) * self.n_motion)
@@ -103,7 +114,7 @@ class CadenceNavEnv(gym.Env):
 
     # -- perception -----------------------------------------------------------------------
     def _depth_array(self, rho: float) -> str:
-        return "depth" if self.mode == "ground_truth" else f"pred_rho{rho:g}"
+        return "depth" if self.mode == "ground_truth" else pred_array(self.model_sha, rho)
 
     def _policy_chunk(self, name: str, k: int) -> np.ndarray:
         """(count, H, W) uint8 metres at the policy resolution for one cache chunk, built once."""

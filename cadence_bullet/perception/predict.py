@@ -1,6 +1,6 @@
 """Add the depth network's predictions to the observation cache: for every cached view and every
 width of the model, the predicted depth (uint16 centimetres, like the ground truth) as another
-array under the cache's index (``chunk_K.pred_rho{rho}.npy``), so that the DQN trains with no
+array under the cache's index (``chunk_K.pred-{model sha}-rho{rho}.npy``), so that the DQN trains with no
 network in the loop. Batched, resumable per chunk (a checksum sidecar per chunk and model)."""
 
 from __future__ import annotations
@@ -17,8 +17,9 @@ from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_
 from cadence_bullet.perception.train import load_model
 
 
-def pred_array(rho: float) -> str:
-    return f"pred_rho{rho:g}"
+def pred_array(model_sha16: str, rho: float) -> str:
+    """Name of a model's prediction array at width rho: several models can share one cache."""
+    return f"pred-{model_sha16}-rho{rho:g}"
 
 
 @torch.no_grad()
@@ -48,7 +49,7 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
     cache = Cache(cache_dir)
     net = load_model(model_dir)
     model_sha = sha256_file(Path(model_dir) / "best.safetensors")[:16]
-    names = [pred_array(r) for r in net.rhos]
+    names = [pred_array(model_sha, r) for r in net.rhos]
     chunk_dir = cache.folder / "chunks"
     remove_stale_temp_files(chunk_dir)
     done = 0
@@ -69,6 +70,7 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
             "alpha": net.alpha, "unit": "cm"}
     manifest = json.loads((cache.folder / "manifest.json").read_text())
     manifest["predictions"][model_sha] = info
+    manifest["latest_predictions"] = model_sha
     manifest["arrays"] = sorted(set(manifest["arrays"]) | set(names))
     atomic_write_json(cache.folder / "manifest.json", manifest)
     return {**info, "chunks_predicted_now": done}

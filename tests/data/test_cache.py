@@ -56,7 +56,7 @@ def test_occupied_and_outside_views_are_clear_errors(tiny_cache):
     with pytest.raises(DatasetError, match="outside"):
         cache.observe(99, 0, 0)
     with pytest.raises(DatasetError, match="not built"):
-        cache.array("pred_rho0.5")
+        cache.array("pred-0000-rho0.5")
 
 
 def test_workers_and_resume_give_identical_files(tiny_cache, tiny_world, tiny_cfg, tmp_path):

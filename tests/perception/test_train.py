@@ -92,8 +92,9 @@ def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, t
     train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg.mde, {"epochs": 1}), progress=False, log=lambda *a: None)
     build_cache(tiny_world, tmp_path / "c", cfg, progress=False)
     info = predict_into_cache(tmp_path / "c", tmp_path / "m", progress=False)
-    assert info["chunks_predicted_now"] > 0 and info["arrays"] == ["pred_rho1", "pred_rho0.5", "pred_rho0.25",
-                                                                   "pred_rho0.125"]
+    sha = info["model_sha256_16"]
+    assert info["chunks_predicted_now"] > 0
+    assert info["arrays"] == [f"pred-{sha}-rho{r}" for r in ("1", "0.5", "0.25", "0.125")]
     cache = Cache(tmp_path / "c")
     net = load_model(tmp_path / "m")
     ix, iy = np.argwhere(cache.chunk[..., 0] >= 0)[3]
@@ -106,7 +107,7 @@ def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, t
     assert again["chunks_predicted_now"] == 0  # resumable: finished chunks are skipped
     # the cache's own chunks are untouched: a rebuild renders nothing
     assert build_cache(tiny_world, tmp_path / "c", cfg, progress=False)["rendered"] == 0
-    assert Cache(tmp_path / "c").manifest["predictions"]  # and the predictions stay registered
+    assert Cache(tmp_path / "c").manifest["latest_predictions"] == sha  # and stay registered
 
 
 @pytest.mark.slow
