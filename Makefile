@@ -31,8 +31,12 @@ demo: $(STAMP)
 	$(VENV)/bin/cadence mde predict --cache caches/$(PRESET)-$(SEED) --model $(MODEL)
 	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out runs/mde-experiments-$(PRESET)
 	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
+	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 --timesteps 150000 \
+		--out runs/$(PRESET)-$(SEED)/ground-truth-s0
+	$(PY) scripts/evaluate.py --preset $(PRESET) --run runs/$(PRESET)-$(SEED)/ground-truth-s0 --split test
 	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths,"
-	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md"
+	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md,"
+	@echo "           runs/$(PRESET)-$(SEED)/ground-truth-s0/eval_test.json"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests

@@ -348,8 +348,9 @@ class DQNConfig:
     """Validation paths evaluated each time."""
     patience: int = 10
     """Validations without improvement before stopping."""
-    checkpoint_steps: int = 20000
-    """Steps between resumable checkpoints (model, replay buffer, curriculum, counters)."""
+    checkpoint_steps: int = 50000
+    """Steps between resumable checkpoints (model, replay buffer, curriculum, counters); the quick
+    preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
 
     def __post_init__(self) -> None:
         _check(self.total_timesteps > 0 and self.batch_size > 0 and self.buffer_size > 0, "dqn sizes must be > 0")

@@ -28,6 +28,7 @@ import numpy as np
 from cadence_bullet.config import CameraConfig, Preset
 from cadence_bullet.data.shards import (
     check_or_write_request,
+    read_manifest,
     remove_stale_temp_files,
     run_jobs,
     shard_checksums,
@@ -177,13 +178,7 @@ class Cache:
 
     def __init__(self, folder: str | Path):
         self.folder = Path(folder)
-        path = self.folder / "manifest.json"
-        try:
-            self.manifest = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise DatasetError(f"{path}: missing (run scripts/build_cache.py first, or let it finish)") from None
-        except ValueError as e:
-            raise DatasetError(f"{path}: not valid JSON ({e})") from None
+        self.manifest = read_manifest(self.folder, "scripts/build_cache.py")
         with np.load(self.folder / "index.npz") as z:
             self.chunk, self.row = z["chunk"], z["row"]
         self.n = self.chunk.shape[0]

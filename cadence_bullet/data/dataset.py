@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -10,6 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from cadence_bullet.data.collect import SPLITS
+from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import DatasetError
 
 
@@ -27,13 +27,7 @@ class RGBDDataset(Dataset):
 
     def __init__(self, folder: str | Path, split: str = "train"):
         self.folder = Path(folder)
-        path = self.folder / "manifest.json"
-        try:
-            self.manifest = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise DatasetError(f"{path}: missing (run scripts/collect_rgbd.py first, or let it finish)") from None
-        except ValueError as e:
-            raise DatasetError(f"{path}: not valid JSON ({e})") from None
+        self.manifest = read_manifest(self.folder, "scripts/collect_rgbd.py")
         if split != "all" and split not in SPLITS:
             raise DatasetError(f"split {split!r} is not one of {', '.join(SPLITS)}, all")
         labels = np.load(self.folder / self.manifest["splits"]["file"])

@@ -98,3 +98,14 @@ def check_or_write_request(path: Path, request: dict) -> None:
                                "choose another --out or delete the folder")
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, request)
+
+
+def read_manifest(folder: Path, made_by: str) -> dict:
+    """A stage's manifest.json, or one DatasetError line saying which script makes it."""
+    path = Path(folder) / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing (run {made_by} first, or let it finish)") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None

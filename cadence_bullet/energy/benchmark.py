@@ -149,12 +149,10 @@ def markdown_table(profile: dict) -> str:
 
 
 def plot_png(profile: dict, reference: dict | None = None) -> bytes:
-    import io
 
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from cadence_bullet.plotting import png_bytes
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
     sizes = [r["size"] for r in profile["rows"]]
@@ -176,10 +174,7 @@ def plot_png(profile: dict, reference: dict | None = None) -> bytes:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def benchmark_images(dataset: str | Path | None, n: int, height: int, width: int, seed: int = 0) -> np.ndarray:

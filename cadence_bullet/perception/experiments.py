@@ -11,7 +11,6 @@ sub-folder, so a rerun skips what is done.
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 from pathlib import Path
 
@@ -66,10 +65,9 @@ def _points(res: dict) -> list[tuple[float, float, float]]:
 
 
 def _curves_png(results: dict) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from cadence_bullet.plotting import png_bytes
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
     statics = sorted((r["alpha"], r["test"]["1"]) for n, r in results.items() if n.startswith("static"))
@@ -87,10 +85,7 @@ def _curves_png(results: dict) -> bytes:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def _table(results: dict) -> str:
@@ -116,12 +111,10 @@ def _finding(results: dict, alpha: int) -> str:
 
 
 def _examples_png(out: Path, results: dict, test, n: int = 3) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from cadence_bullet.data.preview import colourise_depth
+    from cadence_bullet.plotting import png_bytes
 
     picks = np.linspace(0, len(test) - 1, n + 2).astype(int)[1:-1]
     static_names = sorted((r["alpha"], name) for name, r in results.items() if name.startswith("static"))
@@ -149,7 +142,4 @@ def _examples_png(out: Path, results: dict, test, n: int = 3) -> bytes:
     for ax in axes.ravel():
         ax.axis("off")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)

@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import io
+import numpy as np
+from matplotlib.patches import Circle, Patch, Rectangle
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Circle, Patch, Rectangle  # noqa: E402
+from cadence_bullet.plotting import plt, png_bytes
 
 KIND_COLOURS = {
     "road": "#4d4d52", "sidewalk": "#b8b5ad", "marking": "#f2f2e6", "driveway": "#c9c6be",
@@ -83,7 +79,4 @@ def render_map(world: dict, grids: dict[str, np.ndarray]) -> bytes:
     handles.append(Patch(fc=(1, 0, 0, 0.3), label="occupied cell"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncol=6, fontsize=8, frameon=False)
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
