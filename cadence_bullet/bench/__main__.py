@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,mde} [--json]"""
+"""python -m cadence_bullet.bench {world,render,cache,mde,env} [--json]"""
 
 from __future__ import annotations
 
@@ -13,7 +13,8 @@ def main(argv: list[str] | None = None) -> int:
     for name, help_ in (("world", "generate and load the quick and paper worlds"),
                         ("render", "RGB+depth views per second vs a naive one-body-per-object scene"),
                         ("cache", "observation cache build, lookups, A* paths, sizes"),
-                        ("mde", "depth-network latency per width, slimming overhead, training rate")):
+                        ("mde", "depth-network latency per width, slimming overhead, training rate"),
+                        ("env", "cached navigation env steps/s and double-DQN training steps/s")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
@@ -24,9 +25,17 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.render import run
     elif args.what == "cache":
         from cadence_bullet.bench.cache import run
-    else:
+    elif args.what == "mde":
         from cadence_bullet.bench.mde import run
-    result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
+    else:
+        from cadence_bullet.bench.env import run
+    from cadence_bullet.errors import CadenceError
+
+    try:
+        result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
+    except CadenceError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(result, sort_keys=True))
     return 0

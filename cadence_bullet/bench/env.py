@@ -1,0 +1,55 @@
+"""Env benchmark: random-policy steps per second of the cached env in one process, and training
+steps per second of the double DQN on it (the gradient step bounds training). Needs a built quick
+world, cache with predictions and episode sets (``make demo``). The live backend does not exist yet,
+so there is no live_env_steps_per_s."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cadence_bullet.config import get_preset
+from cadence_bullet.errors import DatasetError
+
+
+def run(seed: int = 7, log=print) -> dict:
+    from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
+    from cadence_bullet.nav.env import CadenceNavEnv
+
+    cfg = get_preset("quick")
+    cache, paths = Path(f"caches/quick-{seed}"), Path(f"worlds/quick-{seed}/paths")
+    if not (cache / "manifest.json").is_file() or not (paths / "manifest.json").is_file():
+        raise DatasetError(f"{cache} or {paths} missing: run `make demo` first")
+    out = {}
+    for mode in ("adaptive", "ground_truth"):
+        env = CadenceNavEnv(cache, paths, cfg, mode=mode, seed=0)
+        env.reset(seed=0)
+        rng = np.random.default_rng(0)
+        actions = rng.integers(env.action_space.n, size=400000)
+        for k in range(20000):  # warm up: every chunk's policy-resolution maps get built once
+            _, _, term, trunc, _ = env.step(int(actions[k]))
+            if term or trunc:
+                env.reset()
+        t, n = time.perf_counter(), 0
+        while time.perf_counter() - t < 3.0:
+            _, _, term, trunc, _ = env.step(int(actions[n % len(actions)]))
+            n += 1
+            if term or trunc:
+                env.reset()
+        out[f"env_steps_per_s_{mode}"] = round(n / (time.perf_counter() - t), 1)
+    out["env_steps_per_s"] = out["env_steps_per_s_adaptive"]
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0)
+    model = DoubleDQN("MultiInputPolicy", env, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
+                      policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": [128, 128, 128]},
+                      seed=0, verbose=0)
+    model.learn(1000)
+    t = time.perf_counter()
+    model.learn(4000, reset_num_timesteps=False)
+    out["train_env_steps_per_s"] = round(4000 / (time.perf_counter() - t), 1)
+    log(f"cached env, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
+        f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
+        f"{out['env_steps_per_s'] / 2e4:.2f}x)")
+    log(f"double DQN training (train_freq 4, batch 32): {out['train_env_steps_per_s']:.0f} env steps/s")
+    return out
