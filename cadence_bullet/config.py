@@ -348,6 +348,10 @@ class DQNConfig:
     """Validation paths evaluated each time."""
     patience: int = 10
     """Validations without improvement before stopping."""
+    demo_paths: int = 6000
+    """Warm start: A* train paths replayed as demonstrations for pre-training (0: none)."""
+    pretrain_epochs: int = 24
+    """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
     checkpoint_steps: int = 50000
     """Steps between resumable checkpoints (model, replay buffer, curriculum, counters); the quick
     preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
@@ -401,7 +405,7 @@ PRESETS: dict[str, Preset] = {
         nav=NavConfig(policy_height_px=36, policy_width_px=64),
         dqn=DQNConfig(total_timesteps=600, learning_starts=100, buffer_size=2000, target_update_interval=100,
                       exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
-                      val_every_episodes=10, val_paths=5, checkpoint_steps=200),
+                      val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2),
     ),
     "quick": Preset(
         name="quick",
@@ -420,7 +424,7 @@ PRESETS: dict[str, Preset] = {
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
         dqn=DQNConfig(total_timesteps=50_000_000, gamma=0.99, burn_in_episodes=10000, level_up_episodes=10000,
-                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000),
+                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000, demo_paths=0),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -1,10 +1,11 @@
 """Train a navigation (static, ground_truth) or navigation-and-adaptation (adaptive) policy with
 double DQN, the curriculum and validation; resumable after a kill.
 
-Output folder: ``config.json``, ``checkpoint.zip`` + ``replay_buffer.pkl`` + ``state.json`` (the
-resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file),
-``best_model.zip`` (best validation success), ``validation.json``, ``test.json`` (the best model on
-the test paths), ``tb/`` (TensorBoard: rollout/, train/, eval/, curriculum/).
+With ``dqn.demo_paths`` > 0 the Q-network is first pre-trained as a classifier on A* demonstrations
+(``pretrained.zip``). Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and
+``state.json`` (the resume point: model, replay buffer, curriculum, counters; the buffer is this
+run's own local file); ``best_model.zip`` (best validation success); ``validation.json``;
+``test.json`` (the best model on the test paths); ``tb/`` (rollout/, train/, eval/, curriculum/).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.fsutil import atomic_write_json
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
+from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import evaluate_policy
@@ -78,6 +80,12 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             exploration_final_eps=d.exploration_final_eps, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
             policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch)})
         reset = True
+        if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
+            obs, actions = collect_demonstrations(env, d.demo_paths, seed)
+            acc = pretrain_q_network(model, obs, actions, d.pretrain_epochs, seed=seed)
+            config["pretrain"] = {"transitions": int(len(actions)), "accuracy": acc}
+            atomic_write_json(out / "config.json", config)
+            model.save(out / "pretrained.zip")
     remaining = d.total_timesteps - model.num_timesteps
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,

@@ -71,3 +71,19 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     longer = apply_overrides(cfg, {"dqn": {"total_timesteps": 800}})
     r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
     assert 800 <= r2["timesteps"] < 1200
+
+
+def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data):
+    from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    obs, actions = collect_demonstrations(env, 100)
+    assert len(actions) == len(obs["depth"]) == len(obs["vec"]) and actions.max() < env.n_motion
+    model = _model(env, learning_rate=1e-3)
+    first = pretrain_q_network(model, obs, actions, epochs=1)
+    last = pretrain_q_network(model, obs, actions, epochs=20, seed=1)
+    assert last > max(first, 2.0 / env.n_motion)  # well above chance, and rising
+    o = {k: th.as_tensor(v[:8]) for k, v in obs.items()}
+    with th.no_grad():
+        assert th.equal(model.q_net(o), model.q_net_target(o))  # the target starts from the classifier
