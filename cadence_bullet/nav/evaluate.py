@@ -16,8 +16,10 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
     """
     paths = env.paths[split]
     n = len(paths) if n_paths is None else min(n_paths, len(paths))
+    # path sets are stored level by level: a subset is spread evenly so that it keeps every level
+    chosen = np.linspace(0, len(paths) - 1, n).round().astype(int) if n < len(paths) else np.arange(n)
     records = []
-    for i in range(n):
+    for i in (int(k) for k in chosen):
         obs, info = env.reset(options={"split": split, "index": i})
         rec = {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
                "rhos": [info["rho"]], "trajectory": [info["position"]], "energy_mJ": info["energy_mJ"],
