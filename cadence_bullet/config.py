@@ -513,8 +513,3 @@ def load_config(preset: str = "quick", config_file: str | Path | None = None,
     if overrides:
         cfg = apply_overrides(cfg, overrides)
     return cfg
-
-
-def preset_from_dict(data: Mapping[str, Any]) -> Preset:
-    """Rebuild a :class:`Preset` from ``Preset.to_dict()`` output (e.g. read from a manifest)."""
-    return apply_overrides(Preset(), dict(data))
