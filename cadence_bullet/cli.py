@@ -275,6 +275,22 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from cadence_bullet.nav.report import nav_report
+
+    cfg, _ = _config(args)
+    report = nav_report(args.runs, args.out, cfg)
+    for name, r in report["runs"].items():
+        t = r["test"]
+        share = r.get("energy_vs_largest_static")
+        print(f"{name}: test success {t['success_rate']:.3f}, {t['mean_energy_mJ']:.1f} mJ per path"
+              + (f" ({share:.0%} of the largest static pipeline's)" if share is not None else ""))
+    for name, s in report["baselines"].items():
+        print(f"{name} baseline: test success {s['success_rate']:.3f}")
+    print(f"figures and report.md in {args.out}")
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
@@ -292,10 +308,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         raise DatasetError(f"{run / 'config.json'}: missing (not a training run folder)") from None
     cfg = load_config(args.preset, args.config)
-    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"])
+    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"], backend=args.backend)
     model = DoubleDQN.load(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"))
-    summary, records = evaluate_policy(model, env, args.split)
-    atomic_write_json(run / f"eval_{args.split}.json", {"summary": summary, "paths": records})
+    summary, records = evaluate_policy(model, env, args.split, args.n_paths)
+    summary["backend"] = args.backend
+    suffix = "" if args.backend == "cache" else f"_{args.backend}"
+    atomic_write_json(run / f"eval_{args.split}{suffix}.json", {"summary": summary, "paths": records})
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -412,10 +430,19 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_train)
 
+    rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
+    _add_config_args(rp)
+    rp.add_argument("--runs", type=Path, nargs="+", required=True, help="run folders (train_dqn.py --out)")
+    rp.add_argument("--out", type=Path, required=True)
+    rp.set_defaults(func=cmd_report)
+
     ev2 = sub.add_parser("evaluate", help="evaluate a trained policy on every path of a split")
     _add_config_args(ev2)
     ev2.add_argument("--run", type=Path, required=True)
     ev2.add_argument("--split", choices=("val", "test"), default="test")
+    ev2.add_argument("--backend", choices=("cache", "live"), default="cache",
+                     help="live: PyBullet drone and camera with the depth network in the loop")
+    ev2.add_argument("--n-paths", type=int, default=None, help="evaluate an even spread of this many paths")
     ev2.set_defaults(func=cmd_evaluate)
     return parser
 

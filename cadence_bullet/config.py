@@ -332,6 +332,8 @@ class DQNConfig:
     """Steps between target-network updates."""
     exploration_steps: int = 30000
     """Steps over which epsilon falls from 1 to exploration_final_eps."""
+    exploration_initial_eps: float = 0.3
+    """Epsilon at the first step (the paper: 1; lower for a warm-started Q-network)."""
     exploration_final_eps: float = 0.05
     """Final epsilon."""
     net_arch: tuple[int, ...] = (128, 128, 128)
@@ -340,8 +342,10 @@ class DQNConfig:
     """Curriculum: episodes on the first level."""
     level_up_episodes: int = 1000
     """Curriculum: episodes between level-ups (fixed schedule)."""
-    level_up_success: float = 0.0
+    level_up_success: float = 0.5
     """Curriculum: level up when the current level's training success reaches this (0: fixed schedule)."""
+    level_up_window: int = 200
+    """Curriculum: episodes of the current level the success-gated schedule averages over."""
     val_every_episodes: int = 2000
     """Validation period, training episodes."""
     val_paths: int = 200
@@ -350,8 +354,23 @@ class DQNConfig:
     """Validations without improvement before stopping."""
     demo_paths: int = 6000
     """Warm start: A* train paths replayed as demonstrations for pre-training (0: none)."""
+    demo_all_optimal: bool = True
+    """Warm start: count every optimal motion of a demonstration state as expert (else only A*'s)."""
     pretrain_epochs: int = 24
     """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
+    dagger_rounds: int = 0
+    """Warm start: DAgger rounds after pre-training: fly the classifier on train paths, label the states
+    it visits with the planner's optimal motions, pre-train again on everything (0: none)."""
+    dagger_paths: int = 3000
+    """Warm start: train paths flown per DAgger round."""
+    dagger_epochs: int = 4
+    """Warm start: epochs over the aggregated labels after each DAgger round."""
+    demo_in_batch: float = 0.25
+    """DQfD: share of every batch drawn from the permanent demonstration set (0: pre-training only)."""
+    demo_margin: float = 0.8
+    """DQfD: margin of the large-margin loss on demonstration samples."""
+    demo_margin_weight: float = 1.0
+    """DQfD: weight of the large-margin loss."""
     checkpoint_steps: int = 50000
     """Steps between resumable checkpoints (model, replay buffer, curriculum, counters); the quick
     preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
@@ -360,6 +379,9 @@ class DQNConfig:
         _check(self.total_timesteps > 0 and self.batch_size > 0 and self.buffer_size > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(0 <= self.level_up_success <= 1, "dqn.level_up_success must be in [0, 1]")
+        _check(0 <= self.demo_in_batch < 1, "dqn.demo_in_batch must be in [0, 1)")
+        _check(0 <= self.exploration_final_eps <= self.exploration_initial_eps <= 1,
+               "dqn: 0 <= exploration_final_eps <= exploration_initial_eps <= 1")
 
 
 @dataclass(frozen=True)
@@ -405,7 +427,8 @@ PRESETS: dict[str, Preset] = {
         nav=NavConfig(policy_height_px=36, policy_width_px=64),
         dqn=DQNConfig(total_timesteps=600, learning_starts=100, buffer_size=2000, target_update_interval=100,
                       exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
-                      val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2),
+                      val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2,
+                      level_up_success=0.3, level_up_window=5, dagger_rounds=1, dagger_paths=10, dagger_epochs=1),
     ),
     "quick": Preset(
         name="quick",
@@ -424,7 +447,8 @@ PRESETS: dict[str, Preset] = {
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
         dqn=DQNConfig(total_timesteps=50_000_000, gamma=0.99, burn_in_episodes=10000, level_up_episodes=10000,
-                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000, demo_paths=0),
+                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000, demo_paths=0,
+                      exploration_initial_eps=1.0, level_up_success=0.0),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -1,7 +1,7 @@
 """Env benchmark: random-policy steps per second of the cached env in one process, and training
-steps per second of the double DQN on it (the gradient step bounds training). Needs a built quick
-world, cache with predictions and episode sets (``make demo``). The live backend does not exist yet,
-so there is no live_env_steps_per_s."""
+steps per second of the double DQN on it (the gradient step bounds training), and the live
+backend's (PyBullet drone and camera, the depth network in the loop) for the same random policy.
+Needs a built quick world, cache with predictions and episode sets (``make demo``)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,23 @@ import numpy as np
 
 from cadence_bullet.config import get_preset
 from cadence_bullet.errors import DatasetError
+
+
+def _random_steps_per_s(env, seconds: float, warm_up: int) -> float:
+    """Random-policy steps/s over ``seconds`` after ``warm_up`` steps (resets included)."""
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(env.action_space.n, size=400000)
+    for k in range(warm_up):
+        _, _, term, trunc, _ = env.step(int(actions[k]))
+        if term or trunc:
+            env.reset()
+    t, n = time.perf_counter(), 0
+    while time.perf_counter() - t < seconds:
+        _, _, term, trunc, _ = env.step(int(actions[n % len(actions)]))
+        n += 1
+        if term or trunc:
+            env.reset()
+    return round(n / (time.perf_counter() - t), 1)
 
 
 def run(seed: int = 7, log=print) -> dict:
@@ -25,20 +42,11 @@ def run(seed: int = 7, log=print) -> dict:
     out = {}
     for mode in ("adaptive", "ground_truth"):
         env = CadenceNavEnv(cache, paths, cfg, mode=mode, seed=0)
-        env.reset(seed=0)
-        rng = np.random.default_rng(0)
-        actions = rng.integers(env.action_space.n, size=400000)
-        for k in range(20000):  # warm up: every chunk's policy-resolution maps get built once
-            _, _, term, trunc, _ = env.step(int(actions[k]))
-            if term or trunc:
-                env.reset()
-        t, n = time.perf_counter(), 0
-        while time.perf_counter() - t < 3.0:
-            _, _, term, trunc, _ = env.step(int(actions[n % len(actions)]))
-            n += 1
-            if term or trunc:
-                env.reset()
-        out[f"env_steps_per_s_{mode}"] = round(n / (time.perf_counter() - t), 1)
+        # the warm-up builds every chunk's policy-resolution maps once
+        out[f"env_steps_per_s_{mode}"] = _random_steps_per_s(env, 3.0, warm_up=20000)
+    live = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0, backend="live")
+    out["live_env_steps_per_s"] = _random_steps_per_s(live, 5.0, warm_up=20)
+    live.backend.close()
     out["env_steps_per_s"] = out["env_steps_per_s_adaptive"]
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0)
     model = DoubleDQN("MultiInputPolicy", env, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
@@ -51,5 +59,7 @@ def run(seed: int = 7, log=print) -> dict:
     log(f"cached env, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
         f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
+    log(f"live env (PyBullet drone and camera, depth network in the loop): {out['live_env_steps_per_s']:.0f} "
+        f"steps/s; the cache is {out['env_steps_per_s'] / out['live_env_steps_per_s']:.0f}x faster")
     log(f"double DQN training (train_freq 4, batch 32): {out['train_env_steps_per_s']:.0f} env steps/s")
     return out

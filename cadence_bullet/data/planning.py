@@ -46,6 +46,7 @@ class Planner:
         self.goal_radius_m = float(goal_radius_m)
         self.table = motion.transition_table()
         self._succ = None
+        self._pred = None
         r = int(math.floor(goal_radius_m / grid_res_m + 1e-9))
         self.goal_offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1)
                                       if (dx * dx + dy * dy) * grid_res_m**2 <= goal_radius_m**2 + 1e-9])
@@ -157,6 +158,43 @@ class Planner:
         out_s[ok] = key[ok] % (4 * n * n)
         out_d[~ok] = -1
         return out_d.astype(np.int32), out_s.astype(np.int32)
+
+    # -- cost to go ------------------------------------------------------------------------
+    def _predecessors(self) -> tuple[np.ndarray, np.ndarray]:
+        """CSR of the reversed transition graph (self-loops left out): the predecessors of state t
+        are ``src[indptr[t]:indptr[t + 1]]``."""
+        if self._pred is None:
+            n_actions, n_states = self.table.shape
+            dst = self.table.ravel()
+            src = np.tile(np.arange(n_states, dtype=np.int32), n_actions)
+            keep = dst != src
+            dst, src = dst[keep], src[keep]
+            order = np.argsort(dst, kind="stable")
+            indptr = np.zeros(n_states + 1, np.int64)
+            np.cumsum(np.bincount(dst, minlength=n_states), out=indptr[1:])
+            self._pred = (indptr, src[order])
+        return self._pred
+
+    def cost_to_go(self, target: tuple[int, int], max_actions: int | None = None) -> np.ndarray:
+        """(S,) int32: the fewest actions from every state to the goal disk of target (tx, ty), by a
+        breadth-first search backwards from the disk; -1 where unreachable or, with ``max_actions``,
+        further than that (the search stops there). Action a is optimal in state s when
+        ``ctg[table[a, s]] == ctg[s] - 1``."""
+        indptr, src = self._predecessors()
+        n_states = self.table.shape[1]
+        cells = np.arange(n_states) // 4
+        ctg = np.full(n_states, -1, np.int32)
+        frontier = np.flatnonzero(self.in_goal(cells // self.n, cells % self.n, *target)).astype(np.int32)
+        ctg[frontier] = 0
+        level = 0
+        while len(frontier) and (max_actions is None or level < max_actions):
+            starts, counts = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
+            offsets = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
+            cand = np.unique(src[offsets])
+            frontier = cand[ctg[cand] < 0]
+            level += 1
+            ctg[frontier] = level
+        return ctg
 
     def path_to(self, bfs: BFSResult, goal_state: int) -> tuple[list[int], list[int]]:
         """Actions and visited states (start first) from the BFS start to goal_state."""

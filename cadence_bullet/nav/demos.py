@@ -1,41 +1,135 @@
-"""A* demonstrations: replay optimal paths in the env to get (observation, expert action) pairs,
-and pre-train the Q-network as a classifier on them (the warm start of the reference calibration).
-The motion comes from A*; the width is left at the largest (index 0) for the RL to learn."""
+"""A* demonstrations: replay optimal paths in the env to get expert transitions, pre-train the
+Q-network as a classifier on them, and keep them as DQfD's permanent demonstration set
+(Hester et al. 2018; the warm start of the reference calibration).
+
+Every optimal motion of a state counts as expert (from a backward search of the target's goal
+disk), not only the one A* happened to take. In adaptive mode the width of each demonstration
+step is drawn at random and every width counts as expert: the motion is taught, the width is
+left for the RL to learn from the energy term.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch as th
-import torch.nn.functional as F
 
+from cadence_bullet.data.planning import Planner
 from cadence_bullet.nav.env import CadenceNavEnv
 
 
-def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0) -> tuple[dict, np.ndarray]:
-    """Observations (dict of stacked arrays) and action indices from ``n_paths`` train paths."""
+@dataclass
+class Demonstrations:
+    """N expert transitions.
+
+    obs, next_obs: dicts of ``depth`` (N, tau, H, W) uint8 and ``vec`` (N, 4 tau) float32;
+    actions: (N,) int64 the action taken; rewards: (N,) float32; dones: (N,) float32, 1 where the
+    step reached the goal; expert: (N, n_actions) bool, the actions counted as expert.
+    """
+
+    obs: dict[str, np.ndarray]
+    actions: np.ndarray
+    rewards: np.ndarray
+    next_obs: dict[str, np.ndarray]
+    dones: np.ndarray
+    expert: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+
+def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True
+                           ) -> Demonstrations:
+    """Replay ``n_paths`` train paths (a seeded choice) in ``env``; with ``all_optimal`` every
+    optimal action of a state is expert, else only the one on the stored path."""
     paths = env.paths["train"]
-    idx = np.random.default_rng(seed).permutation(len(paths))[:n_paths]
-    obs_depth, obs_vec, actions = [], [], []
-    for i in idx:
-        obs, _ = env.reset(options={"split": "train", "index": int(i)})
-        for a in paths.actions_of(int(i)):
-            obs_depth.append(obs["depth"])
-            obs_vec.append(obs["vec"])
-            actions.append(int(a))  # in adaptive mode: motion a with rhos[0] (index a + 0 * n_motion)
-            obs, _, terminated, truncated, _ = env.step(int(a))
+    gen = np.random.default_rng(seed)
+    idx = gen.permutation(len(paths))[:n_paths]
+    planner = Planner(env.motion, env.res, env.cfg.paths.goal_radius_m)
+    table, n_motion, n_rho = planner.table, env.n_motion, len(env.rhos) if env.mode == "adaptive" else 1
+    rows: dict[str, list] = {k: [] for k in ("depth", "vec", "a", "r", "next_depth", "next_vec", "done", "expert")}
+    for i in (int(k) for k in idx):
+        obs, _ = env.reset(options={"split": "train", "index": i})
+        ctg = planner.cost_to_go(tuple(int(v) for v in paths.target[i]), int(paths.length[i])) if all_optimal else None
+        for a in paths.actions_of(i):
+            s = env._state
+            state = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
+            if ctg is None:
+                motion_ok = np.arange(n_motion) == a
+            else:
+                motion_ok = ctg[table[:, state]] == ctg[state] - 1
+            action = int(a) + n_motion * int(gen.integers(n_rho))
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            for k, v in (("depth", obs["depth"]), ("vec", obs["vec"]), ("a", action), ("r", reward),
+                         ("next_depth", next_obs["depth"]), ("next_vec", next_obs["vec"]),
+                         ("done", float(terminated)), ("expert", np.tile(motion_ok, n_rho))):
+                rows[k].append(v)
+            obs = next_obs
             if terminated or truncated:
                 break
-    return {"depth": np.stack(obs_depth), "vec": np.stack(obs_vec)}, np.array(actions, np.int64)
+    return Demonstrations(
+        obs={"depth": np.stack(rows["depth"]), "vec": np.stack(rows["vec"])},
+        actions=np.array(rows["a"], np.int64), rewards=np.array(rows["r"], np.float32),
+        next_obs={"depth": np.stack(rows["next_depth"]), "vec": np.stack(rows["next_vec"])},
+        dones=np.array(rows["done"], np.float32), expert=np.stack(rows["expert"]))
 
 
-def pretrain_q_network(model, obs: dict, actions: np.ndarray, epochs: int = 3, batch_size: int = 256,
+def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0) -> tuple[dict, np.ndarray]:
+    """DAgger (Ross et al. 2011) with the planner as the expert: fly ``model`` (greedy) on
+    ``n_paths`` train paths (a seeded choice) and label every state it visits with the optimal
+    motions from there, so that pre-training also sees the states a learner drifts into.
+
+    Returns:
+        observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
+    """
+    paths = env.paths["train"]
+    gen = np.random.default_rng(seed)
+    idx = gen.permutation(len(paths))[:n_paths]
+    planner = Planner(env.motion, env.res, env.cfg.paths.goal_radius_m)
+    n_rho = len(env.rhos) if env.mode == "adaptive" else 1
+    depth, vec, expert = [], [], []
+    for i in (int(k) for k in idx):
+        obs, _ = env.reset(options={"split": "train", "index": i})
+        ctg = planner.cost_to_go(tuple(int(v) for v in paths.target[i]))
+        done = False
+        while not done:
+            s = env._state
+            state = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
+            if ctg[state] > 0:
+                depth.append(obs["depth"])
+                vec.append(obs["vec"])
+                expert.append(np.tile(ctg[planner.table[:, state]] == ctg[state] - 1, n_rho))
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(int(action))
+            done = terminated or truncated
+    return {"depth": np.stack(depth), "vec": np.stack(vec)}, np.stack(expert)
+
+
+def expert_cross_entropy(q: th.Tensor, expert: th.Tensor) -> th.Tensor:
+    """-log P(expert set) under softmax(q): (batch, n_actions) Q-values as logits, (batch,
+    n_actions) bool expert mask; the mean over the batch."""
+    return (th.logsumexp(q, 1) - th.logsumexp(q.masked_fill(~expert, float("-inf")), 1)).mean()
+
+
+def large_margin_loss(q: th.Tensor, expert: th.Tensor, margin: float) -> th.Tensor:
+    """DQfD's supervised loss max_a [Q(s, a) + l(a)] - max_{a expert} Q(s, a), l = margin for
+    non-expert actions and 0 for expert ones; the mean over the batch (0 once every expert action
+    leads every other by the margin)."""
+    best_any = (q + margin * (~expert).float()).max(1).values
+    best_expert = q.masked_fill(~expert, float("-inf")).max(1).values
+    return (best_any - best_expert).mean()
+
+
+def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, batch_size: int = 256,
                        seed: int = 0) -> float:
-    """Cross-entropy on the expert actions with the policy's optimizer; copies the result into the
-    target network. Returns the final training accuracy."""
+    """Cross-entropy on the expert sets (``obs`` dict of (N, ...) arrays, ``expert`` (N, n_actions)
+    bool) with the policy's optimizer; copies the result into the target network. Returns the
+    final epoch's accuracy (the greedy action is expert)."""
     policy = model.policy
     policy.set_training_mode(True)
     gen = np.random.default_rng(seed)
-    n = len(actions)
+    n = len(expert)
     acc = 0.0
     for _ in range(epochs):
         order = gen.permutation(n)
@@ -44,12 +138,12 @@ def pretrain_q_network(model, obs: dict, actions: np.ndarray, epochs: int = 3, b
             b = order[s:s + batch_size]
             o, _ = policy.obs_to_tensor({k: v[b] for k, v in obs.items()})
             q = model.q_net(o)
-            target = th.as_tensor(actions[b], device=q.device)
-            loss = F.cross_entropy(q, target)
+            mask = th.as_tensor(expert[b], device=q.device)
+            loss = expert_cross_entropy(q, mask)
             policy.optimizer.zero_grad()
             loss.backward()
             policy.optimizer.step()
-            correct += int((q.argmax(1) == target).sum())
+            correct += int(mask.gather(1, q.argmax(1, keepdim=True)).sum())
         acc = correct / n
     model.q_net_target.load_state_dict(model.q_net.state_dict())
     policy.set_training_mode(False)

@@ -3,7 +3,10 @@ extractor for the env's Dict observation.
 
 SB3's DQN bootstraps with max_a Q_target(s', a); double DQN selects the next action with the
 online network and evaluates it with the target network: Q_target(s', argmax_a Q_online(s', a)).
-Only the target computation differs, so ``train`` is SB3's with that one line changed.
+Only the target computation differs, so ``train`` is SB3's with that one line changed, plus the
+optional DQfD terms (Hester et al. 2018): with demonstrations attached (``set_demonstrations``), a
+fraction of every batch comes from that permanent set, and those samples add a large-margin loss
+that keeps the expert actions ahead of the others.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from cadence_bullet.nav.demos import large_margin_loss
 
 
 class DepthStackExtractor(BaseFeaturesExtractor):
@@ -43,25 +48,69 @@ class DepthStackExtractor(BaseFeaturesExtractor):
 
 
 class DoubleDQN(DQN):
-    """DQN with the double-DQN target; everything else (and ``load``) is SB3's."""
+    """DQN with the double-DQN target; everything else (and ``load``) is SB3's.
+
+    Extra args (saved with the model): demo_fraction, the share of each batch drawn from the
+    demonstrations; demo_margin, the margin l of the large-margin loss; demo_weight, its weight.
+    The demonstrations themselves are not saved: attach them again after ``load``.
+    """
+
+    def __init__(self, *args, demo_fraction: float = 0.25, demo_margin: float = 0.8, demo_weight: float = 1.0,
+                 **kwargs):
+        self.demo_fraction, self.demo_margin, self.demo_weight = demo_fraction, demo_margin, demo_weight
+        self.demonstrations = None
+        super().__init__(*args, **kwargs)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "demonstrations", "_demo_gen"]
+
+    def set_demonstrations(self, demos, seed: int = 0) -> None:
+        """Attach a ``Demonstrations`` set (nav.demos) that every batch draws from from now on."""
+        self.demonstrations = demos
+        self._demo_gen = np.random.default_rng(seed)
+
+    def _demo_batch(self, k: int):
+        d = self.demonstrations
+        i = self._demo_gen.integers(len(d), size=k)
+        dev = self.device
+
+        def obs(o):
+            return {key: th.as_tensor(v[i], device=dev) for key, v in o.items()}
+
+        return (obs(d.obs), th.as_tensor(d.actions[i, None], device=dev), th.as_tensor(d.rewards[i, None], device=dev),
+                obs(d.next_obs), th.as_tensor(d.dones[i, None], device=dev), th.as_tensor(d.expert[i], device=dev))
 
     def target_q_values(self, replay_data) -> th.Tensor:
         """(batch, 1) TD targets: r + (1 - done) * gamma * Q_target(s', argmax_a Q_online(s', a))."""
         discounts = replay_data.discounts if getattr(replay_data, "discounts", None) is not None else self.gamma
+        return self._double_target(replay_data.next_observations, replay_data.rewards, replay_data.dones, discounts)
+
+    def _double_target(self, next_obs, rewards, dones, discounts) -> th.Tensor:
         with th.no_grad():
-            next_actions = self.q_net(replay_data.next_observations).argmax(dim=1, keepdim=True)
-            next_q = th.gather(self.q_net_target(replay_data.next_observations), 1, next_actions)
-            return replay_data.rewards + (1 - replay_data.dones) * discounts * next_q
+            next_actions = self.q_net(next_obs).argmax(dim=1, keepdim=True)
+            next_q = th.gather(self.q_net_target(next_obs), 1, next_actions)
+            return rewards + (1 - dones) * discounts * next_q
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        losses = []
+        losses, margins = [], []
+        n_demo = round(batch_size * self.demo_fraction) if self.demonstrations is not None else 0
         for _ in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            replay_data = self.replay_buffer.sample(batch_size - n_demo, env=self._vec_normalize_env)
             target = self.target_q_values(replay_data)
-            current = th.gather(self.q_net(replay_data.observations), 1, replay_data.actions.long())
-            loss = F.smooth_l1_loss(current, target)
+            obs, actions = replay_data.observations, replay_data.actions.long()
+            if n_demo:
+                d_obs, d_act, d_rew, d_next, d_done, expert = self._demo_batch(n_demo)
+                target = th.cat([target, self._double_target(d_next, d_rew, d_done, self.gamma)])
+                obs = {k: th.cat([obs[k], d_obs[k].to(obs[k].dtype)]) for k in obs}
+                actions = th.cat([actions, d_act])
+            q = self.q_net(obs)
+            loss = F.smooth_l1_loss(th.gather(q, 1, actions), target)
+            if n_demo:
+                margin = large_margin_loss(q[-n_demo:], expert, self.demo_margin)
+                margins.append(margin.item())
+                loss = loss + self.demo_weight * margin
             losses.append(loss.item())
             self.policy.optimizer.zero_grad()
             loss.backward()
@@ -70,3 +119,5 @@ class DoubleDQN(DQN):
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))
+        if margins:
+            self.logger.record("train/margin_loss", np.mean(margins))

@@ -12,7 +12,8 @@ key    shape, dtype            meaning
 depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest first; all zero where
                                the FIFO is not yet full or the width was 0 (no image)
 vec    (4 * tau,) float32      per step, newest first: distance to the target, bearing to the target
-                               (egocentric or world frame), distance to the map edge ahead, heading;
+                               (world frame, or egocentric with straight ahead at 0.55 and the
+                               wrap-around behind), distance to the map edge ahead, heading;
                                each mapped into [0.1, 1] so that 0 means missing
 ====== ======================= =====================================================================
 
@@ -22,8 +23,10 @@ energy_scale - step_penalty, with E from the configured energy profile for the w
 action chose (the width of the next perception, the paper's G(t+1)). Collisions are avoided by the
 motion model and never end an episode.
 
-Backends: ``cache`` (observations and the network's predictions looked up, no PyBullet, no
-network). Episodes come from a curriculum sampler (train) or, by ``reset(options={"split": "val",
+Backends (nav.backends): ``cache`` (the default: observations and the network's predictions
+looked up, no PyBullet, no network) and ``live`` (the ray-tested drone in PyBullet, the camera
+rendered and the network run at every step); the same episode and actions give the same
+observations in both. Episodes come from a curriculum sampler (train) or, by ``reset(options={"split": "val",
 "index": i})``, from a fixed path list, so that an evaluation covers every path exactly once.
 """
 
@@ -42,10 +45,22 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import PathSet
 from cadence_bullet.energy.profile import load_profile
 from cadence_bullet.errors import ConfigError
-from cadence_bullet.perception.predict import pred_array
-from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, GridMotion
+from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
 
 MODES = ("adaptive", "static", "ground_truth")
+BACKENDS = ("cache", "live")
+
+
+def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
+    """(N, H, W) uint16 centimetres at the camera's resolution -> (N, height_px, width_px) uint8
+    metres clipped to [1, 255], by block means (the camera's resolution is a multiple of the
+    policy's)."""
+    cm = np.asarray(depth_cm, np.float32)
+    n, h, w = cm.shape
+    if (h, w) != (height_px, width_px):
+        cm = cm.reshape(n, height_px, h // height_px, width_px, w // width_px).mean(axis=(2, 4))
+    return np.clip(cm / 100.0, 1.0, 255.0).astype(np.uint8)
 
 
 def _unit(v: float) -> float:
@@ -64,35 +79,41 @@ class CadenceNavEnv(gym.Env):
         seed: seed of the curriculum sampler.
         model: which model's predictions to use (its 16-hex sha in the cache manifest); default the
             latest added.
+        backend: 'cache' or 'live'.
+        world_dir, model_dir: the live backend's world and depth network; default the ones the
+            cache was built from (cache_dir may then be None).
     """
 
     metadata = {"render_modes": []}
 
-    def __init__(self, cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
+    def __init__(self, cache_dir: str | Path | None, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
                  static_rho: float = 1.0, split: str = "train", seed: int = 0, curriculum: dict | None = None,
-                 model: str | None = None):
+                 model: str | None = None, backend: str = "cache", world_dir: str | Path | None = None,
+                 model_dir: str | Path | None = None):
         super().__init__()
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
-        self.cache = Cache(cache_dir)
-        grid = self.cache.manifest["grid"]
-        self.res, self.size_m, self.n = grid["grid_res_m"], grid["size_m"], grid["cells"]
-        with np.load(Path(self.cache.manifest["world_dir"]) / "occupancy.npz") as z:
-            occupied = z["occupied"]
-        self.motion = GridMotion(occupied, self.res, cfg.drone.move_magnitudes_m)
+        gt = mode == "ground_truth"
+        if backend == "cache":
+            self.backend = CacheBackend(cache_dir, cfg, gt, model)
+        elif backend == "live":
+            if world_dir is None or (model_dir is None and not gt):  # the cache's world and model
+                manifest = Cache(cache_dir).manifest if cache_dir is not None else {}
+                world_dir = world_dir or manifest.get("world_dir")
+                sha = model or manifest.get("latest_predictions")
+                model_dir = model_dir or manifest.get("predictions", {}).get(sha, {}).get("model")
+            if world_dir is None:
+                raise ConfigError("the live backend needs world_dir (or a cache_dir that names its world)")
+            self.backend = LiveBackend(world_dir, cfg, gt, model_dir)
+        else:
+            raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
+        self.res, self.size_m, self.n = self.backend.res, self.backend.size_m, self.backend.n
+        self.motion = self.backend.motion
         self.n_motion = len(self.motion.actions)
         self.paths = {s: PathSet.load(Path(paths_dir) / f"{s}.npz") for s in ("train", "val", "test")}
         self.profile = load_profile(cfg.energy.profile)
-        preds = self.cache.manifest.get("predictions", {})
-        self.model_sha = model or self.cache.manifest.get("latest_predictions")
-        if mode != "ground_truth":
-            if self.model_sha not in preds:
-                raise ConfigError(f"{cache_dir}: no depth-network predictions {self.model_sha or ''} in the cache "
-                                  "(run cadence mde predict first)")
-            self.alpha = preds[self.model_sha]["alpha"]
-        else:
-            self.alpha = cfg.mde.alpha
+        self.alpha = self.backend.alpha
         if mode == "adaptive":
             self.rhos = tuple(float(r) for r in self.nav.rhos)
             self.action_space = spaces.Discrete(len(self.rhos) * self.n_motion)
@@ -109,31 +130,27 @@ class CadenceNavEnv(gym.Env):
         self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
         self._cursor = {"val": 0, "test": 0}
         self._state = None
-        self._maps: dict[tuple[str, int], np.ndarray] = {}
+        self._maps: dict[tuple[int, float], np.ndarray] = {}
         self._costs: dict[float, tuple[float, float, bool]] = {}
 
     # -- perception -----------------------------------------------------------------------
-    def _depth_array(self, rho: float) -> str:
-        return "depth" if self.mode == "ground_truth" else pred_array(self.model_sha, rho)
-
-    def _policy_chunk(self, name: str, k: int) -> np.ndarray:
+    def _policy_chunk(self, k: int, rho: float) -> np.ndarray:
         """(count, H, W) uint8 metres at the policy resolution for one cache chunk, built once."""
-        key = (name, k)
+        key = (k, rho)
         if key not in self._maps:
-            cm = np.asarray(self.cache.array(name)[k], np.float32)
-            ph, pw = self.nav.policy_height_px, self.nav.policy_width_px
-            n, H, W = cm.shape
-            if (H, W) != (ph, pw):  # block means (the camera's resolution is a multiple of the policy's)
-                cm = cm.reshape(n, ph, H // ph, pw, W // pw).mean(axis=(2, 4))
-            self._maps[key] = np.clip(cm / 100.0, 1.0, 255.0).astype(np.uint8)
+            self._maps[key] = policy_depth(self.backend.cache.array(self.backend.array_name(rho))[k],
+                                           self.nav.policy_height_px, self.nav.policy_width_px)
         return self._maps[key]
 
     def _perceive(self, ix: int, iy: int, h: int, rho: float) -> np.ndarray:
         """(H, W) uint8 metres at the policy resolution; zeros at rho = 0 (no image)."""
         if rho == 0:
             return np.zeros((self.nav.policy_height_px, self.nav.policy_width_px), np.uint8)
-        k, r = self.cache.locate(ix, iy, h)
-        return self._policy_chunk(self._depth_array(rho), k)[r]
+        if isinstance(self.backend, CacheBackend):  # whole chunks converted at once: the fast path
+            k, r = self.backend.cache.locate(ix, iy, h)
+            return self._policy_chunk(k, rho)[r]
+        cm = self.backend.depth_cm(ix, iy, h, rho)
+        return policy_depth(cm[None], self.nav.policy_height_px, self.nav.policy_width_px)[0]
 
     def _energy(self, rho: float) -> tuple[float, float, bool]:
         """(energy mJ, latency ms, image acquired) of perceiving at width rho (looked up once)."""
@@ -150,7 +167,9 @@ class CadenceNavEnv(gym.Env):
         dist = math.hypot(dx, dy)
         bearing = math.atan2(dy, dx)
         if self.nav.egocentric_bearing:
-            bearing -= math.radians(HEADINGS_DEG[h])
+            # relative to the heading and shifted by half a turn: straight ahead maps to the middle of
+            # the range (0.55) and the wrap-around lies behind the drone, not in front of it
+            bearing = bearing - math.radians(HEADINGS_DEG[h]) + math.pi
         sx, sy = HEADING_STEP[h]
         cells_ahead = (self.n - 1 - ix if sx > 0 else ix) if sx else (self.n - 1 - iy if sy > 0 else iy)
         return np.array([_unit(dist / (self.size_m * math.sqrt(2))), _unit((bearing % (2 * math.pi)) / (2 * math.pi)),
@@ -193,13 +212,17 @@ class CadenceNavEnv(gym.Env):
     def _obs(self) -> dict:
         return {"depth": self._state["depth"].copy(), "vec": self._state["vec"].copy()}
 
+    def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
+        """World (x, y) metres of a cell centre."""
+        x0 = -self.size_m / 2
+        return x0 + (ix + 0.5) * self.res, x0 + (iy + 0.5) * self.res
+
     def _info(self, rho, energy, latency, acquired, avoided, reason=None) -> dict:
         s = self._state
-        x0 = -self.size_m / 2
         done = reason == "goal"
         return {"is_success": done, "steps": s["steps"], "rho": rho, "energy_mJ": energy, "latency_ms": latency,
                 "acquired": acquired, "avoidance_triggered": avoided, "heading": s["h"], "level": s["level"],
-                "position": (x0 + (s["ix"] + 0.5) * self.res, x0 + (s["iy"] + 0.5) * self.res),
+                "position": self.cell_centre(s["ix"], s["iy"]),
                 "path_id": (s["split"], s["index"]), "termination_reason": reason}
 
     def decode(self, action: int) -> tuple[int, float]:
@@ -212,7 +235,7 @@ class CadenceNavEnv(gym.Env):
     def step(self, action):
         s = self._state
         motion, rho = self.decode(action)
-        s["ix"], s["iy"], s["h"], _, stopped = self.motion.step(s["ix"], s["iy"], s["h"], motion)
+        s["ix"], s["iy"], s["h"], stopped = self.backend.move(s["ix"], s["iy"], s["h"], motion)
         s["steps"] += 1
         energy, latency, acquired = self._energy(rho)
         self._push(rho)

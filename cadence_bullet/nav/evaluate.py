@@ -7,12 +7,21 @@ import numpy as np
 from cadence_bullet.nav.env import CadenceNavEnv
 
 
+def fifo_depth(obs: dict) -> float | None:
+    """Mean depth (m) over the observation's non-empty depth maps (the paper's obstacle-density
+    measure: the mean of the FIFO of recent depth maps); None when every map is empty."""
+    d = obs["depth"]
+    full = d.reshape(len(d), -1).any(axis=1)
+    return round(float(d[full].mean()), 2) if full.any() else None
+
+
 def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None) -> tuple[dict, list]:
     """Run ``model`` (anything with ``predict(obs, deterministic=True)``) on the split's paths.
 
     Returns:
         summary (success rate, per level, mean energy / steps / acquisitions / latency) and one
-        record per path (success, steps, energy, the rho and action sequences, the trajectory).
+        record per path (success, steps, energy, the rho and action sequences, the trajectory
+        (x, y) m and the FIFO's mean depth at every observation, the target (x, y) m).
     """
     paths = env.paths[split]
     n = len(paths) if n_paths is None else min(n_paths, len(paths))
@@ -22,7 +31,9 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
     for i in (int(k) for k in chosen):
         obs, info = env.reset(options={"split": split, "index": i})
         rec = {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
-               "rhos": [info["rho"]], "trajectory": [info["position"]], "energy_mJ": info["energy_mJ"],
+               "target": env.cell_centre(*(int(v) for v in paths.target[i])),
+               "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
+               "energy_mJ": info["energy_mJ"],
                "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"])}
         done = False
         while not done:
@@ -32,6 +43,7 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
             rec["actions"].append(int(action))
             rec["rhos"].append(info["rho"])
             rec["trajectory"].append(info["position"])
+            rec["fifo_depth_m"].append(fifo_depth(obs))
             rec["energy_mJ"] += info["energy_mJ"]
             rec["latency_ms"] += info["latency_ms"]
             rec["acquisitions"] += int(info["acquired"])

@@ -1,26 +1,32 @@
 """Train a navigation (static, ground_truth) or navigation-and-adaptation (adaptive) policy with
 double DQN, the curriculum and validation; resumable after a kill.
 
-With ``dqn.demo_paths`` > 0 the Q-network is first pre-trained as a classifier on A* demonstrations
-(``pretrained.zip``). Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and
-``state.json`` (the resume point: model, replay buffer, curriculum, counters; the buffer is this
-run's own local file); ``best_model.zip`` (best validation success); ``validation.json``;
-``test.json`` (the best model on the test paths); ``tb/`` (rollout/, train/, eval/, curriculum/).
+Warm start (``dqn.demo_paths`` > 0): the Q-network is first pre-trained as a classifier on A*
+demonstrations, then for ``dqn.dagger_rounds`` DAgger rounds on the states it visits itself,
+labelled by the planner (``pretrained.zip``); with ``dqn.demo_in_batch`` > 0 the demonstrations
+then stay as DQfD's permanent set (a share of every batch, with the large-margin loss).
+
+Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``state.json`` (the
+resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
+``best_model.zip`` (best validation success); ``validation.json``; ``test.json`` (the best model
+on the test paths); ``tb/`` (rollout/, train/, eval/, curriculum/).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.fsutil import atomic_write_json
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
-from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
+from cadence_bullet.nav.demos import collect_demonstrations, label_policy_states, pretrain_q_network
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import evaluate_policy
@@ -60,7 +66,8 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
     schedule = CurriculumSampler([len(b) for b in env.by_level], d.burn_in_episodes, d.level_up_episodes,
-                                 success_threshold=d.level_up_success or None, seed=seed)
+                                 success_threshold=d.level_up_success or None, success_window=d.level_up_window,
+                                 seed=seed)
     validation = ValidationCallback(eval_env, out, d.val_every_episodes, d.val_paths, d.patience)
     if (out / "checkpoint.zip").is_file():  # resume
         model = DoubleDQN.load(out / "checkpoint.zip", env=env)
@@ -71,21 +78,37 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         validation.episodes, validation.best, validation.bad, validation.history = (
             v["episodes"], v["best"], v["bad"], v["history"])
         reset = False
+        if d.demo_paths > 0 and d.demo_in_batch > 0:  # the demonstrations are rebuilt (deterministic), not saved
+            model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
     else:
         model = DoubleDQN(
             "MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
             learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,
             target_update_interval=d.target_update_interval,
             exploration_fraction=min(1.0, d.exploration_steps / d.total_timesteps),
-            exploration_final_eps=d.exploration_final_eps, seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
+            exploration_initial_eps=d.exploration_initial_eps, exploration_final_eps=d.exploration_final_eps,
+            demo_fraction=d.demo_in_batch, demo_margin=d.demo_margin, demo_weight=d.demo_margin_weight,
+            seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
             policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch)})
         reset = True
         if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
-            obs, actions = collect_demonstrations(env, d.demo_paths, seed)
-            acc = pretrain_q_network(model, obs, actions, d.pretrain_epochs, seed=seed)
-            config["pretrain"] = {"transitions": int(len(actions)), "accuracy": acc}
+            demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
+            started = time.perf_counter()
+            acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed)
+            pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
+            obs, expert = demos.obs, demos.expert
+            for r in range(d.dagger_rounds):
+                more_obs, more_expert = label_policy_states(env, model, d.dagger_paths, seed=seed + 1 + r)
+                obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
+                expert = np.concatenate([expert, more_expert])
+                acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r)
+                pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
+            pre["seconds"] = round(time.perf_counter() - started, 1)
+            config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
             model.save(out / "pretrained.zip")
+            if d.demo_in_batch > 0:
+                model.set_demonstrations(demos, seed)
     remaining = d.total_timesteps - model.num_timesteps
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,

@@ -57,6 +57,25 @@ def test_astar_is_optimal_on_small_maps(seed):
         assert ref is None or planner.heuristic(start[0], start[1], *t) <= ref
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_cost_to_go_equals_the_optimum_from_every_state(seed):
+    """The backward search gives, for every state, the textbook BFS optimum to the goal disk (and
+    -1 exactly where the goal cannot be reached); a cap stops it at that many actions."""
+    rng = np.random.default_rng(seed)
+    occ = rng.random((12, 12)) > 0.7
+    m = GridMotion(occ, 2.0, (2.0, 4.0, 8.0))
+    planner = Planner(m, 2.0, goal_radius_m=2.0)
+    free = np.argwhere(~occ)
+    target = tuple(int(v) for v in free[rng.integers(len(free))])
+    ctg = planner.cost_to_go(target)
+    for ix, iy in free:
+        for h in range(4):
+            want = _plain_bfs(m, planner, (int(ix), int(iy), h), target)
+            assert ctg[m.state_index(ix, iy, h)] == (-1 if want is None else want)
+    capped = planner.cost_to_go(target, max_actions=2)
+    assert np.array_equal(capped, np.where(ctg <= 2, ctg, -1))
+
+
 def test_levels_follow_the_paper():
     edges = get_preset("quick").paths.level_edges
     assert level_of([1, 4, 5, 9, 13, 14, 30], edges).tolist() == [0, 0, 1, 5, 9, 10, 10]

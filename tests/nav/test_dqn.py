@@ -72,18 +72,143 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
     assert 800 <= r2["timesteps"] < 1200
 
+    from cadence_bullet.cli import main
+
+    run = str(tmp_path / "run")
+    for backend in ("cache", "live"):  # the trained policy with the network in the loop does the same
+        assert main(["evaluate", "--preset", "tiny", "--run", run, "--split", "val", "--n-paths", "4",
+                     "--backend", backend]) == 0
+    on_cache = json.loads((tmp_path / "run" / "eval_val.json").read_text())
+    live = json.loads((tmp_path / "run" / "eval_val_live.json").read_text())
+    assert live["summary"]["backend"] == "live" and live["summary"]["paths"] == 4
+    assert [r["actions"] for r in live["paths"]] == [r["actions"] for r in on_cache["paths"]]
+    assert main(["evaluate", "--preset", "tiny", "--run", str(tmp_path / "nothing")]) == 2
+
+    # the paper's figures and table from the run (one adaptive run here)
+    assert main(["report", "--preset", "tiny", "--runs", run, "--out", str(tmp_path / "report")]) == 0
+    report = json.loads((tmp_path / "report" / "report.json").read_text())
+    assert report["runs"]["run"]["test"] == json.loads((tmp_path / "run" / "test.json").read_text())["summary"]
+    assert set(report["baselines"]) == {"random", "greedy"}
+    for f in ("learning_curves.png", "success_energy.png", "success_per_level.png", "rho_map.png",
+              "rho_factors.png", "report.md"):
+        assert (tmp_path / "report" / f).stat().st_size > 0, f
+    assert main(["report", "--preset", "tiny", "--runs", str(tmp_path / "nothing"), "--out",
+                 str(tmp_path / "r2")]) == 2
+
 
 def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data):
     from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
-    obs, actions = collect_demonstrations(env, 100)
-    assert len(actions) == len(obs["depth"]) == len(obs["vec"]) and actions.max() < env.n_motion
-    model = _model(env, learning_rate=1e-3)
-    first = pretrain_q_network(model, obs, actions, epochs=1)
-    last = pretrain_q_network(model, obs, actions, epochs=20, seed=1)
-    assert last > max(first, 2.0 / env.n_motion)  # well above chance, and rising
-    o = {k: th.as_tensor(v[:8]) for k, v in obs.items()}
+    demos = collect_demonstrations(env, 100)
+    assert len(demos) == len(demos.obs["depth"]) == len(demos.next_obs["vec"]) == len(demos.expert)
+    assert demos.expert[np.arange(len(demos)), demos.actions].all()  # the action taken is expert
+    assert demos.dones.sum() == 100  # every replay reaches its goal
+    model = _model(env, learning_rate=3e-3)
+    first = pretrain_q_network(model, demos.obs, demos.expert, epochs=1)
+    last = pretrain_q_network(model, demos.obs, demos.expert, epochs=60, seed=1)
+    chance = demos.expert.mean()
+    assert last > max(first, 2.0 * chance)  # well above chance, and rising
+    o = {k: th.as_tensor(v[:8]) for k, v in demos.obs.items()}
     with th.no_grad():
         assert th.equal(model.q_net(o), model.q_net_target(o))  # the target starts from the classifier
+
+
+def test_dagger_labels_the_states_the_policy_visits(nav_data):
+    """Every state the policy flies through (goal states aside) gets the optimal motions from
+    there as its label: re-derived here from the planner for each labelled observation."""
+    from cadence_bullet.data.planning import Planner
+    from cadence_bullet.nav.demos import label_policy_states
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    model = _model(env)  # untrained: it wanders off the A* paths
+    obs, expert = label_policy_states(env, model, 10, seed=2)
+    assert len(expert) == len(obs["depth"]) > 10 and expert.any(axis=1).all()
+    planner = Planner(env.motion, env.res, cfg.paths.goal_radius_m)
+    ps = env.paths["train"]
+    row = 0
+    for i in np.random.default_rng(2).permutation(len(ps))[:10]:
+        ctg = planner.cost_to_go(tuple(int(v) for v in ps.target[i]))
+        o, _ = env.reset(options={"split": "train", "index": int(i)})
+        done = False
+        while not done:
+            s = env._state
+            st = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
+            if ctg[st] > 0:
+                assert np.array_equal(obs["vec"][row], o["vec"])
+                for m in range(env.n_motion):
+                    assert expert[row, m] == (ctg[env.motion.transition_table()[m, st]] == ctg[st] - 1)
+                row += 1
+            a, _ = model.predict(o, deterministic=True)
+            o, _, te, tr, _ = env.step(int(a))
+            done = te or tr
+    assert row == len(expert)
+
+
+def test_all_optimal_expert_sets_hold_every_shortest_first_action(nav_data):
+    """Each expert action of a demonstration state starts a path as short as A*'s (checked with
+    A* itself), every other action a longer one; in adaptive mode every width of an expert motion
+    is expert."""
+    from cadence_bullet.data.planning import Planner
+    from cadence_bullet.nav.demos import collect_demonstrations
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    demos = collect_demonstrations(env, 12, seed=3)
+    single = collect_demonstrations(env, 12, seed=3, all_optimal=False)
+    assert (demos.expert.sum(1) >= single.expert.sum(1)).all() and (single.expert.sum(1) == len(env.rhos)).all()
+    assert demos.expert.sum() > single.expert.sum()  # some states have several optimal motions
+    planner = Planner(env.motion, env.res, cfg.paths.goal_radius_m)
+    ps = env.paths["train"]
+    idx = np.random.default_rng(3).permutation(len(ps))[:12]
+    row = 0
+    for i in idx:
+        target = tuple(int(v) for v in ps.target[i])
+        state = tuple(int(v) for v in ps.start[i])
+        for a in ps.actions_of(int(i)):
+            left = len(planner.astar(state, target))
+            for m in range(env.n_motion):
+                nxt = env.motion.step(*state, m)[:3]
+                rest = len(planner.astar(nxt, target)) if not planner.in_goal(nxt[0], nxt[1], *target) else 0
+                assert demos.expert[row, m] == (rest == left - 1), (i, m)
+                assert (demos.expert[row, m::env.n_motion] == demos.expert[row, m]).all()
+            state = env.motion.step(*state, int(a))[:3]
+            row += 1
+    assert row == len(demos)
+
+
+def test_large_margin_loss_and_expert_cross_entropy():
+    from cadence_bullet.nav.demos import expert_cross_entropy, large_margin_loss
+
+    q = th.tensor([[1.0, 0.5, 0.0], [0.0, 2.0, 1.5]])
+    expert = th.tensor([[True, False, False], [False, False, True]])
+    # row 0: the expert leads by 0.5 < margin 0.8 -> 0.5 + 0.8 - 1 = 0.3; row 1: 2 + 0.8 - 1.5 = 1.3
+    assert th.isclose(large_margin_loss(q, expert, 0.8), th.tensor(0.8))
+    assert large_margin_loss(th.tensor([[3.0, 1.0, 0.0]]), th.tensor([[True, False, False]]), 0.8) == 0
+    both = th.tensor([[True, True, False]])  # two expert actions: the best of them counts
+    assert th.isclose(large_margin_loss(th.tensor([[0.0, 2.0, 1.0]]), both, 0.8), th.tensor(0.0))
+    p = th.softmax(q[:1], 1)
+    assert th.isclose(expert_cross_entropy(q[:1], both), -th.log(p[0, 0] + p[0, 1]))
+
+
+def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tmp_path):
+    from cadence_bullet.nav.demos import collect_demonstrations
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    demos = collect_demonstrations(env, 60)
+    model = _model(env, demo_fraction=0.5, demo_margin=0.8, learning_rate=1e-3)
+    model.set_demonstrations(demos)
+    seen = []
+    real = model._demo_batch
+    model._demo_batch = lambda k: seen.append(k) or real(k)  # noqa: E731
+    model.learn(total_timesteps=400)
+    assert seen and set(seen) == {8}  # half of every batch of 16
+    first = model.logger.name_to_value["train/margin_loss"]
+    model.learn(total_timesteps=2000, reset_num_timesteps=False)
+    assert model.logger.name_to_value["train/margin_loss"] < first
+    model.save(tmp_path / "m.zip")
+    loaded = DoubleDQN.load(tmp_path / "m.zip", env=env)
+    assert loaded.demonstrations is None and loaded.demo_fraction == 0.5  # the set is not in the zip

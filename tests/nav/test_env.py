@@ -1,6 +1,7 @@
 import math
 import warnings
 
+import numpy as np
 import pytest
 
 from cadence_bullet.data.paths import PathSet
@@ -109,3 +110,59 @@ def test_baselines_run_on_every_path(nav_data):
     assert greedy["paths"] == rand["paths"] == 40 and len(records) == 40
     assert greedy["success_rate"] >= rand["success_rate"]
     assert all(r["rhos"][1:] == [1.0] * r["steps"] for r in records)  # greedy perceives at full width
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
+def test_live_backend_gives_the_cached_observations(nav_data, mode):
+    """Same episodes, same actions: the live backend (PyBullet drone and camera, the network in
+    the loop) and the cache give identical observations, rewards and infos on the tiny world."""
+    cache, paths, cfg = nav_data
+    cached = CadenceNavEnv(cache, paths, cfg, mode=mode)
+    live = CadenceNavEnv(cache, paths, cfg, mode=mode, backend="live")
+    assert live.backend.__class__.__name__ == "LiveBackend" and (mode == "ground_truth") == (live.backend.net is None)
+    gen = np.random.default_rng(0)
+    steps = 0
+    for index in range(6):
+        o1, i1 = cached.reset(options={"split": "val", "index": index})
+        o2, i2 = live.reset(options={"split": "val", "index": index})
+        for _ in range(12):
+            for k in o1:
+                assert np.array_equal(o1[k], o2[k]), (index, steps, k)
+            assert {k: i1[k] for k in i1} == {k: i2[k] for k in i2}
+            a = int(gen.integers(cached.action_space.n))
+            o1, r1, te1, tr1, i1 = cached.step(a)
+            o2, r2, te2, tr2, i2 = live.step(a)
+            assert (r1, te1, tr1) == (r2, te2, tr2)
+            steps += 1
+            if te1 or tr1:
+                break
+    assert steps >= 30
+    live.backend.close()
+
+
+def test_live_backend_needs_a_world(nav_data):
+    from cadence_bullet.errors import ConfigError
+
+    _, paths, cfg = nav_data
+    with pytest.raises(ConfigError, match="world_dir"):
+        CadenceNavEnv(None, paths, cfg, mode="ground_truth", backend="live")
+    with pytest.raises(ConfigError, match="backend"):
+        CadenceNavEnv(None, paths, cfg, backend="remote")
+
+
+def test_bearing_frames(nav_data):
+    """World frame (the paper): 0 along +x. Egocentric: relative to the heading, straight ahead at
+    the middle of the range (0.55), a target on the left (+90 degrees) at 0.775."""
+    from cadence_bullet.config import apply_overrides
+
+    cache, paths, cfg = nav_data
+    world = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"egocentric_bearing": False}}))
+    ego = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"egocentric_bearing": True}}))
+    ahead_x = (5, 5, 0, 9, 5)  # at (5, 5) facing +x (heading 0), target 4 cells along +x
+    ahead_y = (5, 5, 1, 5, 9)  # facing +y (heading 1), target along +y
+    left = (5, 5, 0, 5, 9)  # facing +x, target along +y: 90 degrees to the left
+    assert world._vec(*ahead_x)[1] == pytest.approx(0.1) and world._vec(*ahead_y)[1] == pytest.approx(0.325)
+    assert ego._vec(*ahead_x)[1] == pytest.approx(0.55) and ego._vec(*ahead_y)[1] == pytest.approx(0.55)
+    assert ego._vec(*left)[1] == pytest.approx(0.775)
+    assert world._vec(*left)[0] == ego._vec(*left)[0]  # only the bearing differs

@@ -1,0 +1,203 @@
+"""The paper's navigation figures and table from finished training runs.
+
+Reads each run folder's ``config.json``, ``validation.json`` and ``test.json`` (``train_policy``),
+runs the random and greedy baselines on the same test paths, and writes into ``out``:
+
+- ``learning_curves.png``: validation success against environment steps, one line per run;
+- ``success_energy.png``: test success against the depth network's energy per path (static
+  policies hollow, adaptive solid, the ground-truth-depth policy a dashed line; the paper's
+  final-evaluation figure);
+- ``success_per_level.png``: test success per difficulty level, runs and baselines;
+- ``rho_map.png``: the adaptive policy's mean width at each map cell it perceived from;
+- ``rho_factors.png``: the mean width against the FIFO's mean depth (obstacle density) and
+  against the distance to the target;
+- ``report.json`` and ``report.md``: the numbers behind them.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cadence_bullet.config import Preset
+from cadence_bullet.errors import DatasetError
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+
+
+def _load_run(run: Path) -> dict:
+    try:
+        config = json.loads((run / "config.json").read_text())
+        test = json.loads((run / "test.json").read_text())
+    except FileNotFoundError as e:
+        raise DatasetError(f"{e.filename}: missing (train the policy to the end first)") from None
+    val = json.loads((run / "validation.json").read_text()) if (run / "validation.json").is_file() else []
+    mode = config["mode"]
+    label = {"ground_truth": "ground-truth depth", "static": f"static rho {config['static_rho']:g}",
+             "adaptive": "adaptive"}[mode]
+    return {"name": run.name, "label": label, "mode": mode, "static_rho": config["static_rho"], "config": config,
+            "validation": val, "summary": test["summary"], "paths": test["paths"]}
+
+
+def _baselines(run: dict, cfg: Preset) -> dict:
+    from cadence_bullet.nav.env import CadenceNavEnv
+    from cadence_bullet.nav.evaluate import GreedyPolicy, RandomPolicy, evaluate_policy
+
+    c = run["config"]
+    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static", static_rho=1.0)
+    out = {}
+    for name, policy in (("random", RandomPolicy(env, seed=0)), ("greedy", GreedyPolicy(env))):
+        out[name] = evaluate_policy(policy, env, "test")[0]
+    return out
+
+
+def _rho_stats(paths: list[dict]) -> dict:
+    """Per perceived step: the width, the cell, the FIFO's mean depth and the distance to target."""
+    rho, x, y, depth, dist = [], [], [], [], []
+    for r in paths:
+        tx, ty = r["target"]
+        # rhos[t] is the width of observation t; fifo_depth_m[t] is what the policy saw when choosing rhos[t + 1]
+        for t in range(len(r["actions"])):
+            px, py = r["trajectory"][t]
+            rho.append(r["rhos"][t + 1])
+            x.append(px)
+            y.append(py)
+            depth.append(np.nan if r["fifo_depth_m"][t] is None else r["fifo_depth_m"][t])
+            dist.append(float(np.hypot(tx - px, ty - py)))
+    return {k: np.asarray(v, float) for k, v in (("rho", rho), ("x", x), ("y", y), ("depth", depth), ("dist", dist))}
+
+
+def _binned(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
+    ok = np.isfinite(x)
+    x, y = x[ok], y[ok]
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
+    centres = np.array([x[k == i].mean() for i in range(len(edges) - 1) if (k == i).any()])
+    means = np.array([y[k == i].mean() for i in range(len(edges) - 1) if (k == i).any()])
+    return centres, means
+
+
+def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
+    from cadence_bullet.plotting import plt, png_bytes
+
+    figs = {}
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for r in runs:
+        if r["validation"]:
+            ax.plot([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]],
+                    marker=".", label=r["label"])
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("validation success")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figs["learning_curves.png"] = png_bytes(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for r in runs:
+        s = r["summary"]
+        if r["mode"] == "ground_truth":
+            ax.axhline(s["success_rate"], ls="--", color="tab:green", label=r["label"])
+        else:
+            solid = r["mode"] == "adaptive"
+            ax.plot(s["mean_energy_mJ"], s["success_rate"], "o", ms=8, label=r["label"],
+                    mfc="tab:orange" if solid else "none", mec="tab:orange" if solid else "tab:blue")
+    for name, s in base.items():
+        ax.plot(s["mean_energy_mJ"], s["success_rate"], "x", color="grey", label=f"{name} (rho 1)")
+    ax.set_xlabel("depth-network energy per test path (mJ)")
+    ax.set_ylabel("test success")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    figs["success_energy.png"] = png_bytes(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    entries = [(r["label"], r["summary"]) for r in runs] + list(base.items())
+    levels = sorted({int(k) for _, s in entries for k in s["success_per_level"]})
+    w = 0.8 / len(entries)
+    for j, (label, s) in enumerate(entries):
+        per = {int(k): v for k, v in s["success_per_level"].items()}
+        ax.bar(np.arange(len(levels)) + (j - (len(entries) - 1) / 2) * w, [per.get(lv, 0.0) for lv in levels], w,
+               label=label)
+    ax.set_xticks(np.arange(len(levels)), [str(lv) for lv in levels])
+    ax.set_xlabel("difficulty level (A* actions: 0 is <= 4, +1 per action)")
+    ax.set_ylabel("test success")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    figs["success_per_level.png"] = png_bytes(fig)
+
+    adaptive = [r for r in runs if r["mode"] == "adaptive"]
+    if adaptive:
+        st = _rho_stats(adaptive[0]["paths"])
+        fig, ax = plt.subplots(figsize=(5, 4.4))
+        if world_dir is not None and (world_dir / "occupancy.npz").is_file():
+            with np.load(world_dir / "occupancy.npz") as z:
+                occ = z["occupied"]
+            size = json.loads((world_dir / "world.json").read_text())["config"]["size_m"]
+            half = size / 2
+            ax.imshow(occ.T, origin="lower", extent=(-half, half, -half, half), cmap="Greys", alpha=0.35)
+        sc = ax.scatter(st["x"], st["y"], c=st["rho"], s=6, cmap="viridis", vmin=0, vmax=1)
+        fig.colorbar(sc, ax=ax, label="chosen width rho (mean where points overlap)")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title("adaptive policy: width chosen along the test paths", fontsize=9)
+        fig.tight_layout()
+        figs["rho_map.png"] = png_bytes(fig)
+
+        fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+        for ax, key, xlabel in ((axes[0], "depth", "mean depth of the FIFO (m): low = cluttered"),
+                                (axes[1], "dist", "distance to the target (m)")):
+            cx, my = _binned(st[key], st["rho"])
+            ax.plot(cx, my, "o-")
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel("mean rho chosen")
+            ax.set_ylim(0, 1)
+            ax.grid(alpha=0.3)
+        fig.tight_layout()
+        figs["rho_factors.png"] = png_bytes(fig)
+    return figs
+
+
+def _table(runs: list[dict], base: dict) -> str:
+    lines = ["| policy | test success | energy per path (mJ) | steps | acquisitions | latency per path (ms) |",
+             "|---|---|---|---|---|---|"]
+    for label, s in [(r["label"], r["summary"]) for r in runs] + list(base.items()):
+        lines.append(f"| {label} | {s['success_rate']:.3f} | {s['mean_energy_mJ']:.1f} | {s['mean_steps']:.1f} | "
+                     f"{s['mean_acquisitions']:.1f} | {s['mean_latency_ms']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset) -> dict:
+    """Write the figures, report.json and report.md for ``run_dirs`` into ``out``; returns the
+    report (per run: label, test summary, best validation; baselines; the adaptive policy's
+    energy as a share of the largest static pipeline's)."""
+    runs = [_load_run(Path(d)) for d in run_dirs]
+    if not runs:
+        raise DatasetError("no run folders given")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    base = _baselines(runs[0], cfg)
+    report = {"runs": {r["name"]: {"label": r["label"], "test": r["summary"],
+                                   "best_val_success": max((v["success_rate"] for v in r["validation"]), default=None)}
+                       for r in runs},
+              "baselines": base}
+    static = [r for r in runs if r["mode"] == "static"]
+    if static:
+        largest = max(static, key=lambda r: r["static_rho"])
+        for r in runs:
+            if r["mode"] == "adaptive" and largest["summary"]["mean_energy_mJ"] > 0:
+                report["runs"][r["name"]]["energy_vs_largest_static"] = (
+                    r["summary"]["mean_energy_mJ"] / largest["summary"]["mean_energy_mJ"])
+    world_dir = None
+    try:
+        world_dir = Path(json.loads((Path(runs[0]["config"]["cache"]) / "manifest.json").read_text())["world_dir"])
+    except (OSError, KeyError, ValueError):
+        pass
+    for name, data in _figures(runs, base, world_dir).items():
+        atomic_write_bytes(out / name, data)
+    atomic_write_json(out / "report.json", report)
+    atomic_write_bytes(out / "report.md", _table(runs, base).encode())
+    return report
