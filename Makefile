@@ -9,7 +9,10 @@ STAMP := $(VENV)/.installed
 PRESET ?= quick
 SEED ?= 7
 WORLD := worlds/$(PRESET)-$(SEED)
-MODEL := runs/$(PRESET)-$(SEED)/mde-slim-I
+RUNS := runs/$(PRESET)-$(SEED)
+MODEL := $(RUNS)/mde-slim-I
+# environment steps per navigation policy in the demo (the README's figures: see there)
+NAV_STEPS ?= 100000
 
 .PHONY: demo test lint bench clean install
 
@@ -31,12 +34,18 @@ demo: $(STAMP)
 	$(VENV)/bin/cadence mde predict --cache caches/$(PRESET)-$(SEED) --model $(MODEL)
 	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out runs/mde-experiments-$(PRESET)
 	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
-	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 --timesteps 150000 \
-		--out runs/$(PRESET)-$(SEED)/ground-truth-s0
-	$(PY) scripts/evaluate.py --preset $(PRESET) --run runs/$(PRESET)-$(SEED)/ground-truth-s0 --split test
+	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 \
+		--timesteps $(NAV_STEPS) --out $(RUNS)/ground-truth-s0
+	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode static --static-rho 1 --seed 0 \
+		--timesteps $(NAV_STEPS) --out $(RUNS)/static-1-s0
+	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode adaptive --rhos 1,0.5,0.25,0.125,0 \
+		--seed 0 --timesteps $(NAV_STEPS) --out $(RUNS)/adaptive-I-s0
+	$(PY) scripts/evaluate.py --preset $(PRESET) --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
+	$(PY) scripts/nav_report.py --preset $(PRESET) --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
+		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
 	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths,"
 	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md,"
-	@echo "           runs/$(PRESET)-$(SEED)/ground-truth-s0/eval_test.json"
+	@echo "           $(RUNS)/*/test.json, $(RUNS)/adaptive-I-s0/eval_test_live.json, $(RUNS)/report/"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests

@@ -314,9 +314,9 @@ class NavConfig:
 class DQNConfig:
     """The double DQN and its training schedule."""
 
-    total_timesteps: int = 200000
+    total_timesteps: int = 120000
     """Environment steps to train for."""
-    learning_rate: float = 5e-4
+    learning_rate: float = 1e-4
     """Adam learning rate."""
     gamma: float = 0.95
     """Discount factor (the reference release: 0.99)."""
@@ -332,38 +332,40 @@ class DQNConfig:
     """Steps between target-network updates."""
     exploration_steps: int = 30000
     """Steps over which epsilon falls from 1 to exploration_final_eps."""
-    exploration_initial_eps: float = 0.3
+    exploration_initial_eps: float = 0.2
     """Epsilon at the first step (the paper: 1; lower for a warm-started Q-network)."""
     exploration_final_eps: float = 0.05
     """Final epsilon."""
     net_arch: tuple[int, ...] = (128, 128, 128)
     """Hidden layers of the Q head after the features extractor."""
-    burn_in_episodes: int = 1000
+    depth_encoding: Literal["linear", "inverse"] = "linear"
+    """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
+    burn_in_episodes: int = 500
     """Curriculum: episodes on the first level."""
-    level_up_episodes: int = 1000
+    level_up_episodes: int = 500
     """Curriculum: episodes between level-ups (fixed schedule)."""
-    level_up_success: float = 0.5
+    level_up_success: float = 0.0
     """Curriculum: level up when the current level's training success reaches this (0: fixed schedule)."""
     level_up_window: int = 200
     """Curriculum: episodes of the current level the success-gated schedule averages over."""
-    val_every_episodes: int = 2000
+    val_every_episodes: int = 1000
     """Validation period, training episodes."""
     val_paths: int = 200
     """Validation paths evaluated each time."""
-    patience: int = 10
+    patience: int = 8
     """Validations without improvement before stopping."""
     demo_paths: int = 6000
     """Warm start: A* train paths replayed as demonstrations for pre-training (0: none)."""
     demo_all_optimal: bool = True
     """Warm start: count every optimal motion of a demonstration state as expert (else only A*'s)."""
-    pretrain_epochs: int = 24
+    pretrain_epochs: int = 12
     """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
-    dagger_rounds: int = 0
+    dagger_rounds: int = 3
     """Warm start: DAgger rounds after pre-training: fly the classifier on train paths, label the states
     it visits with the planner's optimal motions, pre-train again on everything (0: none)."""
-    dagger_paths: int = 3000
+    dagger_paths: int = 2000
     """Warm start: train paths flown per DAgger round."""
-    dagger_epochs: int = 4
+    dagger_epochs: int = 3
     """Warm start: epochs over the aggregated labels after each DAgger round."""
     demo_in_batch: float = 0.25
     """DQfD: share of every batch drawn from the permanent demonstration set (0: pre-training only)."""
@@ -446,9 +448,9 @@ PRESETS: dict[str, Preset] = {
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
-        dqn=DQNConfig(total_timesteps=50_000_000, gamma=0.99, burn_in_episodes=10000, level_up_episodes=10000,
-                      val_every_episodes=10000, val_paths=1000, checkpoint_steps=500000, demo_paths=0,
-                      exploration_initial_eps=1.0, level_up_success=0.0),
+        dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, burn_in_episodes=10000,
+                      level_up_episodes=10000, val_every_episodes=10000, val_paths=1000, patience=10,
+                      checkpoint_steps=500000, demo_paths=0, exploration_initial_eps=1.0, level_up_success=0.0),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -42,7 +42,7 @@ class CurriculumCallback(BaseCallback):
 
 
 class ValidationCallback(BaseCallback):
-    """Every ``every_episodes`` training episodes: evaluate on the validation paths, log
+    """At the start and every ``every_episodes`` training episodes: evaluate on the validation paths, log
     eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, keep the best model, and stop after
     ``patience`` evaluations without a better success rate."""
 
@@ -56,10 +56,17 @@ class ValidationCallback(BaseCallback):
         self.bad = 0
         self.history: list[dict] = []
 
+    def _on_training_start(self) -> None:
+        if not self.history:  # the starting point (a warm-started network) is a candidate too
+            self._validate()
+
     def _on_step(self) -> bool:
         self.episodes += int(sum(self.locals["dones"]))
-        if self.episodes < (len(self.history) + 1) * self.every:
+        if self.episodes < len(self.history) * self.every:
             return True
+        return self._validate()
+
+    def _validate(self) -> bool:
         summary, _ = evaluate_policy(self.model, self.eval_env, "val", self.n_paths)
         summary.update(timesteps=self.num_timesteps, episodes=self.episodes)
         self.history.append(summary)

@@ -27,9 +27,14 @@ class DepthStackExtractor(BaseFeaturesExtractor):
 
     SB3 scales uint8 image boxes to [0, 1] before the extractor (``normalize_images=True``, its
     default); pass ``scale_depth=True`` when the policy is built with ``normalize_images=False``.
+
+    ``depth_encoding``: ``linear`` feeds metres / 255 (the near obstacles that matter then span
+    only the first few hundredths of the range); ``inverse`` feeds 1 / metres (near 1, the sky
+    1/255, a missing map 0), which spreads the near range out.
     """
 
-    def __init__(self, observation_space: spaces.Dict, cnn_dim: int = 256, scale_depth: bool = False):
+    def __init__(self, observation_space: spaces.Dict, cnn_dim: int = 256, scale_depth: bool = False,
+                 depth_encoding: str = "linear"):
         depth, vec = observation_space["depth"], observation_space["vec"]
         super().__init__(observation_space, features_dim=cnn_dim + int(np.prod(vec.shape)))
         c, h, w = depth.shape
@@ -41,10 +46,20 @@ class DepthStackExtractor(BaseFeaturesExtractor):
             n = self.cnn(th.zeros(1, c, h, w)).shape[1]
         self.linear = th.nn.Sequential(th.nn.Linear(n, cnn_dim), th.nn.ReLU())
         self.scale = 1.0 / 255.0 if scale_depth else 1.0
+        if depth_encoding not in ("linear", "inverse"):
+            raise ValueError(f"depth_encoding {depth_encoding!r} is not 'linear' or 'inverse'")
+        self.inverse = depth_encoding == "inverse"
+
+    def encode(self, depth: th.Tensor) -> th.Tensor:
+        """The CNN's input from the depth maps as SB3 passes them (metres / 255, 0 where missing)."""
+        depth = depth.float() * self.scale
+        if not self.inverse:
+            return depth
+        metres = depth * 255.0
+        return th.where(metres > 0.5, 1.0 / metres.clamp(min=1.0), th.zeros_like(metres))
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
-        depth = obs["depth"].float() * self.scale
-        return th.cat([self.linear(self.cnn(depth)), obs["vec"].float()], dim=1)
+        return th.cat([self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()], dim=1)
 
 
 class DoubleDQN(DQN):

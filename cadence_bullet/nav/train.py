@@ -8,8 +8,10 @@ then stay as DQfD's permanent set (a share of every batch, with the large-margin
 
 Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``state.json`` (the
 resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
-``best_model.zip`` (best validation success); ``validation.json``; ``test.json`` (the best model
-on the test paths); ``tb/`` (rollout/, train/, eval/, curriculum/).
+``pretrained.zip`` (the warm start: a kill before the first checkpoint resumes from it);
+``best_model.zip`` (best validation success, the warm start included); ``validation.json``;
+``test.json`` (the best model on the test paths); ``timing.json`` (wall seconds: pre-training, RL
+summed over resumes, test); ``tb/`` (rollout/, train/, eval/, curriculum/).
 """
 
 from __future__ import annotations
@@ -62,22 +64,29 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     d = cfg.dqn
     config = {"mode": mode, "static_rho": static_rho, "seed": seed, "cache": str(cache_dir), "paths": str(paths_dir),
               "nav": dataclasses.asdict(cfg.nav), "dqn": dataclasses.asdict(d), "energy": cfg.energy.profile}
+    if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured
+        config["pretrain"] = json.loads((out / "config.json").read_text()).get("pretrain")
     atomic_write_json(out / "config.json", config)
+    timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").is_file() else {}
+    if config.get("pretrain"):
+        timing.setdefault("pretrain_s", config["pretrain"]["seconds"])
     env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
     schedule = CurriculumSampler([len(b) for b in env.by_level], d.burn_in_episodes, d.level_up_episodes,
                                  success_threshold=d.level_up_success or None, success_window=d.level_up_window,
                                  seed=seed)
     validation = ValidationCallback(eval_env, out, d.val_every_episodes, d.val_paths, d.patience)
-    if (out / "checkpoint.zip").is_file():  # resume
-        model = DoubleDQN.load(out / "checkpoint.zip", env=env)
-        model.load_replay_buffer(out / "replay_buffer.pkl")
-        state = json.loads((out / "state.json").read_text())
-        schedule.load_state_dict(state["curriculum"])
-        v = state["validation"]
-        validation.episodes, validation.best, validation.bad, validation.history = (
-            v["episodes"], v["best"], v["bad"], v["history"])
-        reset = False
+    if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
+        resume_rl = (out / "checkpoint.zip").is_file()
+        model = DoubleDQN.load(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), env=env)
+        reset = not resume_rl
+        if resume_rl:
+            model.load_replay_buffer(out / "replay_buffer.pkl")
+            state = json.loads((out / "state.json").read_text())
+            schedule.load_state_dict(state["curriculum"])
+            v = state["validation"]
+            validation.episodes, validation.best, validation.bad, validation.history = (
+                v["episodes"], v["best"], v["bad"], v["history"])
         if d.demo_paths > 0 and d.demo_in_batch > 0:  # the demonstrations are rebuilt (deterministic), not saved
             model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
     else:
@@ -89,11 +98,12 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             exploration_initial_eps=d.exploration_initial_eps, exploration_final_eps=d.exploration_final_eps,
             demo_fraction=d.demo_in_batch, demo_margin=d.demo_margin, demo_weight=d.demo_margin_weight,
             seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
-            policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch)})
+            policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch),
+                           "features_extractor_kwargs": {"depth_encoding": d.depth_encoding}})
         reset = True
         if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
-            demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
             started = time.perf_counter()
+            demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
             acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed)
             pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
             obs, expert = demos.obs, demos.expert
@@ -104,21 +114,28 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
                 acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r)
                 pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
             pre["seconds"] = round(time.perf_counter() - started, 1)
+            timing["pretrain_s"] = pre["seconds"]
             config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
-            model.save(out / "pretrained.zip")
+            model.save(out / "pretrained.tmp.zip")
+            (out / "pretrained.tmp.zip").replace(out / "pretrained.zip")
             if d.demo_in_batch > 0:
                 model.set_demonstrations(demos, seed)
     remaining = d.total_timesteps - model.num_timesteps
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,
                                   _Checkpoint(out, d.checkpoint_steps, schedule, validation)])
+        started = time.perf_counter()
         model.learn(remaining, callback=callbacks, reset_num_timesteps=reset, progress_bar=progress,
                     tb_log_name="dqn")
         save_checkpoint(out, model, schedule, validation)
+        timing["rl_s"] = round(timing.get("rl_s", 0.0) + time.perf_counter() - started, 1)  # over every resume
     atomic_write_json(out / "validation.json", validation.history)
     best = DoubleDQN.load(out / "best_model.zip", env=env) if (out / "best_model.zip").is_file() else model
+    started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
+    timing["test_s"] = round(time.perf_counter() - started, 1)
+    atomic_write_json(out / "timing.json", timing)
     atomic_write_json(out / "test.json", {"summary": test_summary, "paths": records})
     return {"timesteps": model.num_timesteps, "validations": len(validation.history),
             "best_val_success": validation.best, "test": test_summary}

@@ -31,6 +31,19 @@ def test_double_dqn_target_uses_the_online_argmax(nav_data):
     assert th.allclose(y, th.tensor([[1.0 + model.gamma * 1.0], [2.0]]))  # not 1 + gamma * 10
 
 
+def test_depth_encodings(nav_data):
+    cache, paths, cfg = nav_data
+    space = CadenceNavEnv(cache, paths, cfg, mode="static").observation_space
+    metres = th.tensor([0.0, 1.0, 2.0, 10.0, 255.0]).reshape(1, 1, 1, 5)
+    sb3_scaled = metres / 255.0  # what SB3's preprocessing hands the extractor
+    linear = DepthStackExtractor(space)
+    inverse = DepthStackExtractor(space, depth_encoding="inverse")
+    assert th.allclose(linear.encode(sb3_scaled), sb3_scaled)
+    assert th.allclose(inverse.encode(sb3_scaled).flatten(), th.tensor([0.0, 1.0, 0.5, 0.1, 1 / 255]))
+    with pytest.raises(ValueError, match="depth_encoding"):
+        DepthStackExtractor(space, depth_encoding="log")
+
+
 def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
@@ -71,6 +84,21 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     longer = apply_overrides(cfg, {"dqn": {"total_timesteps": 800}})
     r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
     assert 800 <= r2["timesteps"] < 1200
+    timing = json.loads((tmp_path / "run" / "timing.json").read_text())
+    assert timing["pretrain_s"] > 0 and timing["rl_s"] > 0 and timing["test_s"] > 0
+
+    # killed after the warm start, before the first checkpoint: resumes from pretrained.zip
+    import shutil
+
+    early = tmp_path / "early"
+    early.mkdir()
+    for f in ("config.json", "pretrained.zip"):
+        shutil.copy(tmp_path / "run" / f, early / f)
+    pre = json.loads((early / "config.json").read_text())["pretrain"]
+    assert pre["transitions"] > 0 and len(pre["dagger"]) == cfg.dqn.dagger_rounds
+    r3 = train_policy(cache, paths, early, cfg, "adaptive", seed=0)
+    assert r3["timesteps"] >= cfg.dqn.total_timesteps
+    assert json.loads((early / "config.json").read_text())["pretrain"] == pre  # not pre-trained again
 
     from cadence_bullet.cli import main
 
