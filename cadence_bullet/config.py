@@ -360,6 +360,8 @@ class DQNConfig:
     """Warm start: count every optimal motion of a demonstration state as expert (else only A*'s)."""
     pretrain_epochs: int = 12
     """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
+    pretrain_learning_rate: float = 5e-4
+    """Adam learning rate of the pre-training (the RL's own is learning_rate)."""
     dagger_rounds: int = 3
     """Warm start: DAgger rounds after pre-training: fly the classifier on train paths, label the states
     it visits with the planner's optimal motions, pre-train again on everything (0: none)."""

@@ -122,12 +122,17 @@ def large_margin_loss(q: th.Tensor, expert: th.Tensor, margin: float) -> th.Tens
 
 
 def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, batch_size: int = 256,
-                       seed: int = 0) -> float:
+                       seed: int = 0, learning_rate: float | None = None) -> float:
     """Cross-entropy on the expert sets (``obs`` dict of (N, ...) arrays, ``expert`` (N, n_actions)
-    bool) with the policy's optimizer; copies the result into the target network. Returns the
-    final epoch's accuracy (the greedy action is expert)."""
+    bool) with the policy's optimizer, at ``learning_rate`` if given (the RL's is restored after);
+    copies the result into the target network. Returns the final epoch's accuracy (the greedy
+    action is expert)."""
     policy = model.policy
     policy.set_training_mode(True)
+    rl_rates = [g["lr"] for g in policy.optimizer.param_groups]
+    if learning_rate is not None:
+        for g in policy.optimizer.param_groups:
+            g["lr"] = learning_rate
     gen = np.random.default_rng(seed)
     n = len(expert)
     acc = 0.0
@@ -145,6 +150,8 @@ def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, ba
             policy.optimizer.step()
             correct += int(mask.gather(1, q.argmax(1, keepdim=True)).sum())
         acc = correct / n
+    for g, lr in zip(policy.optimizer.param_groups, rl_rates, strict=True):
+        g["lr"] = lr
     model.q_net_target.load_state_dict(model.q_net.state_dict())
     policy.set_training_mode(False)
     return acc

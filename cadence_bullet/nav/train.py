@@ -104,14 +104,16 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
             started = time.perf_counter()
             demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
-            acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed)
+            acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed,
+                                     learning_rate=d.pretrain_learning_rate)
             pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
             obs, expert = demos.obs, demos.expert
             for r in range(d.dagger_rounds):
                 more_obs, more_expert = label_policy_states(env, model, d.dagger_paths, seed=seed + 1 + r)
                 obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
                 expert = np.concatenate([expert, more_expert])
-                acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r)
+                acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r,
+                                         learning_rate=d.pretrain_learning_rate)
                 pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
             pre["seconds"] = round(time.perf_counter() - started, 1)
             timing["pretrain_s"] = pre["seconds"]

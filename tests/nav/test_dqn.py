@@ -133,9 +133,10 @@ def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data)
     assert len(demos) == len(demos.obs["depth"]) == len(demos.next_obs["vec"]) == len(demos.expert)
     assert demos.expert[np.arange(len(demos)), demos.actions].all()  # the action taken is expert
     assert demos.dones.sum() == 100  # every replay reaches its goal
-    model = _model(env, learning_rate=3e-3)
-    first = pretrain_q_network(model, demos.obs, demos.expert, epochs=1)
-    last = pretrain_q_network(model, demos.obs, demos.expert, epochs=60, seed=1)
+    model = _model(env, learning_rate=1e-4)
+    first = pretrain_q_network(model, demos.obs, demos.expert, epochs=1, learning_rate=3e-3)
+    last = pretrain_q_network(model, demos.obs, demos.expert, epochs=60, seed=1, learning_rate=3e-3)
+    assert all(g["lr"] == 1e-4 for g in model.policy.optimizer.param_groups)  # the RL's rate is back
     chance = demos.expert.mean()
     assert last > max(first, 2.0 * chance)  # well above chance, and rising
     o = {k: th.as_tensor(v[:8]) for k, v in demos.obs.items()}
