@@ -314,7 +314,7 @@ class NavConfig:
 class DQNConfig:
     """The double DQN and its training schedule."""
 
-    total_timesteps: int = 120000
+    total_timesteps: int = 100000
     """Environment steps to train for."""
     learning_rate: float = 1e-4
     """Adam learning rate."""
@@ -340,9 +340,9 @@ class DQNConfig:
     """Hidden layers of the Q head after the features extractor."""
     depth_encoding: Literal["linear", "inverse"] = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
-    burn_in_episodes: int = 500
+    burn_in_episodes: int = 0
     """Curriculum: episodes on the first level."""
-    level_up_episodes: int = 500
+    level_up_episodes: int = 1
     """Curriculum: episodes between level-ups (fixed schedule)."""
     level_up_success: float = 0.0
     """Curriculum: level up when the current level's training success reaches this (0: fixed schedule)."""
@@ -369,6 +369,9 @@ class DQNConfig:
     """Warm start: train paths flown per DAgger round."""
     dagger_epochs: int = 3
     """Warm start: epochs over the aggregated labels after each DAgger round."""
+    dqfd_pretrain_steps: int = 0
+    """Warm start: gradient steps of DQfD's pre-training phase (TD + large-margin loss on the
+    demonstrations only) after the classifier, so that RL starts from Q-values (0: none)."""
     demo_in_batch: float = 0.25
     """DQfD: share of every batch drawn from the permanent demonstration set (0: pre-training only)."""
     demo_margin: float = 0.8
@@ -432,7 +435,8 @@ PRESETS: dict[str, Preset] = {
         dqn=DQNConfig(total_timesteps=600, learning_starts=100, buffer_size=2000, target_update_interval=100,
                       exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
                       val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2,
-                      level_up_success=0.3, level_up_window=5, dagger_rounds=1, dagger_paths=10, dagger_epochs=1),
+                      level_up_success=0.3, level_up_window=5, dagger_rounds=1, dagger_paths=10, dagger_epochs=1,
+                      dqfd_pretrain_steps=50),
     ),
     "quick": Preset(
         name="quick",

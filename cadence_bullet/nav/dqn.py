@@ -106,6 +106,35 @@ class DoubleDQN(DQN):
             next_q = th.gather(self.q_net_target(next_obs), 1, next_actions)
             return rewards + (1 - dones) * discounts * next_q
 
+    def pretrain_on_demonstrations(self, gradient_steps: int, learning_rate: float | None = None) -> float:
+        """DQfD's pre-training phase: double-DQN TD plus the large-margin loss on batches of the
+        attached demonstrations only, the target network synced every target_update_interval
+        steps and at the end. Calibrates a classifier's outputs into Q-values before online RL.
+        Returns the mean loss over the last 100 steps."""
+        self.policy.set_training_mode(True)
+        rl_rates = [g["lr"] for g in self.policy.optimizer.param_groups]
+        for g in self.policy.optimizer.param_groups:
+            g["lr"] = rl_rates[0] if learning_rate is None else learning_rate
+        losses = []
+        for i in range(gradient_steps):
+            obs, actions, rewards, next_obs, dones, expert = self._demo_batch(self.batch_size)
+            target = self._double_target(next_obs, rewards, dones, self.gamma)
+            q = self.q_net(obs)
+            loss = F.smooth_l1_loss(th.gather(q, 1, actions), target)
+            loss = loss + self.demo_weight * large_margin_loss(q, expert, self.demo_margin)
+            losses.append(loss.item())
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+            if (i + 1) % self.target_update_interval == 0:
+                self.q_net_target.load_state_dict(self.q_net.state_dict())
+        for g, lr in zip(self.policy.optimizer.param_groups, rl_rates, strict=True):
+            g["lr"] = lr
+        self.q_net_target.load_state_dict(self.q_net.state_dict())
+        self.policy.set_training_mode(False)
+        return float(np.mean(losses[-100:])) if losses else 0.0
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)

@@ -78,6 +78,19 @@ def _binned(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, n
     return centres, means
 
 
+def _finish(fig, ax, xlabel: str, ylabel: str) -> bytes:
+    """Labels, a [0, 1] success axis, grid and legend; the PNG."""
+    from cadence_bullet.plotting import png_bytes
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
 def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
     from cadence_bullet.plotting import plt, png_bytes
 
@@ -87,13 +100,7 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
         if r["validation"]:
             ax.plot([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]],
                     marker=".", label=r["label"])
-    ax.set_xlabel("environment steps")
-    ax.set_ylabel("validation success")
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    figs["learning_curves.png"] = png_bytes(fig)
+    figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for r in runs:
@@ -106,13 +113,7 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
                     mfc="tab:orange" if solid else "none", mec="tab:orange" if solid else "tab:blue")
     for name, s in base.items():
         ax.plot(s["mean_energy_mJ"], s["success_rate"], "x", color="grey", label=f"{name} (rho 1)")
-    ax.set_xlabel("depth-network energy per test path (mJ)")
-    ax.set_ylabel("test success")
-    ax.set_ylim(0, 1)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    figs["success_energy.png"] = png_bytes(fig)
+    figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success")
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     entries = [(r["label"], r["summary"]) for r in runs] + list(base.items())

@@ -3,8 +3,10 @@ double DQN, the curriculum and validation; resumable after a kill.
 
 Warm start (``dqn.demo_paths`` > 0): the Q-network is first pre-trained as a classifier on A*
 demonstrations, then for ``dqn.dagger_rounds`` DAgger rounds on the states it visits itself,
-labelled by the planner (``pretrained.zip``); with ``dqn.demo_in_batch`` > 0 the demonstrations
-then stay as DQfD's permanent set (a share of every batch, with the large-margin loss).
+labelled by the planner, then for ``dqn.dqfd_pretrain_steps`` steps of DQfD's pre-training phase on
+the demonstrations, which turns the classifier's outputs into Q-values (``pretrained.zip``); with
+``dqn.demo_in_batch`` > 0 the demonstrations then stay as DQfD's permanent set (a share of every
+batch, with the large-margin loss).
 
 Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``state.json`` (the
 resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
@@ -115,6 +117,9 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
                 acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r,
                                          learning_rate=d.pretrain_learning_rate)
                 pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
+            if d.dqfd_pretrain_steps > 0:
+                model.set_demonstrations(demos, seed)
+                pre["dqfd_loss"] = model.pretrain_on_demonstrations(d.dqfd_pretrain_steps, d.pretrain_learning_rate)
             pre["seconds"] = round(time.perf_counter() - started, 1)
             timing["pretrain_s"] = pre["seconds"]
             config["pretrain"] = pre

@@ -222,6 +222,33 @@ def test_large_margin_loss_and_expert_cross_entropy():
     assert th.isclose(expert_cross_entropy(q[:1], both), -th.log(p[0, 0] + p[0, 1]))
 
 
+def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
+    """TD + margin on demonstrations only: the margin loss falls (the TD part moves with its own
+    targets), the target network ends synced, the RL's learning rate is back."""
+    from cadence_bullet.nav.demos import collect_demonstrations, large_margin_loss
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    demos = collect_demonstrations(env, 60)
+    model = _model(env, demo_margin=0.8, target_update_interval=50)
+    model.set_demonstrations(demos)
+    o = {k: th.as_tensor(v) for k, v in demos.obs.items()}
+    expert = th.as_tensor(demos.expert)
+
+    def margin_and_accuracy():
+        with th.no_grad():
+            q = model.q_net(o)
+        return float(large_margin_loss(q, expert, 0.8)), float(expert.gather(1, q.argmax(1, keepdim=True)).float().mean())
+
+    before = margin_and_accuracy()
+    loss = model.pretrain_on_demonstrations(400, learning_rate=1e-3)
+    after = margin_and_accuracy()
+    assert np.isfinite(loss) and after[1] > before[1]
+    assert all(g["lr"] == model.learning_rate for g in model.policy.optimizer.param_groups)
+    with th.no_grad():
+        assert th.equal(model.q_net(o), model.q_net_target(o))
+
+
 def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tmp_path):
     from cadence_bullet.nav.demos import collect_demonstrations
 
