@@ -436,7 +436,7 @@ PRESETS: dict[str, Preset] = {
                       exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
                       val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2,
                       level_up_success=0.3, level_up_window=5, dagger_rounds=1, dagger_paths=10, dagger_epochs=1,
-                      dqfd_pretrain_steps=50),
+                      dqfd_pretrain_steps=50, patience=100),
     ),
     "quick": Preset(
         name="quick",

@@ -223,9 +223,9 @@ def test_large_margin_loss_and_expert_cross_entropy():
 
 
 def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
-    """TD + margin on demonstrations only: the margin loss falls (the TD part moves with its own
-    targets), the target network ends synced, the RL's learning rate is back."""
-    from cadence_bullet.nav.demos import collect_demonstrations, large_margin_loss
+    """TD + margin on demonstrations only: the greedy action is expert more often (the TD part
+    moves with its own targets), the target network ends synced, the RL's learning rate is back."""
+    from cadence_bullet.nav.demos import collect_demonstrations
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
@@ -235,15 +235,13 @@ def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
     o = {k: th.as_tensor(v) for k, v in demos.obs.items()}
     expert = th.as_tensor(demos.expert)
 
-    def margin_and_accuracy():
+    def accuracy():
         with th.no_grad():
-            q = model.q_net(o)
-        return float(large_margin_loss(q, expert, 0.8)), float(expert.gather(1, q.argmax(1, keepdim=True)).float().mean())
+            return float(expert.gather(1, model.q_net(o).argmax(1, keepdim=True)).float().mean())
 
-    before = margin_and_accuracy()
+    before = accuracy()
     loss = model.pretrain_on_demonstrations(400, learning_rate=1e-3)
-    after = margin_and_accuracy()
-    assert np.isfinite(loss) and after[1] > before[1]
+    assert np.isfinite(loss) and accuracy() > before
     assert all(g["lr"] == model.learning_rate for g in model.policy.optimizer.param_groups)
     with th.no_grad():
         assert th.equal(model.q_net(o), model.q_net_target(o))
@@ -268,3 +266,35 @@ def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tm
     model.save(tmp_path / "m.zip")
     loaded = DoubleDQN.load(tmp_path / "m.zip", env=env)
     assert loaded.demonstrations is None and loaded.demo_fraction == 0.5  # the set is not in the zip
+
+
+def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(nav_data, tmp_path, monkeypatch):
+    """The starting point is validated first; a better later score replaces best_model.zip, and
+    ``patience`` validations without improvement stop training."""
+    from cadence_bullet.nav.callbacks import ValidationCallback
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    saved = []
+    scores = iter([0.5, 0.2, 0.7, 0.6, 0.6])
+
+    class Policy:  # stands in for the DQN: its "validation score" comes from the list above
+        num_timesteps = 0
+        logger = SimpleNamespace(record=lambda *a: None)
+
+        def save(self, path):
+            saved.append(self.score)
+
+    def fake_evaluate(m, e, split, n):
+        m.score = next(scores)
+        return {"success_rate": m.score, "mean_energy_mJ": 0.0, "mean_steps": 1.0}, []
+
+    monkeypatch.setattr("cadence_bullet.nav.callbacks.evaluate_policy", fake_evaluate)
+    val = ValidationCallback(env, tmp_path, every_episodes=2, patience=2)
+    val.model = Policy()
+    val.locals = {"dones": [True]}
+    val._on_training_start()  # the start: 0.5
+    go = [val._on_step() for _ in range(8)]  # episodes 1..8: validations at 2, 4, 6, 8
+    assert [h["success_rate"] for h in val.history] == [0.5, 0.2, 0.7, 0.6, 0.6]
+    assert saved == [0.5, 0.7] and val.best == 0.7
+    assert go == [True] * 7 + [False]  # two validations without improvement after 0.7
