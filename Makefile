@@ -59,6 +59,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench render
 	$(PY) -m cadence_bullet.bench cache
 	$(PY) -m cadence_bullet.bench mde
+	$(PY) -m cadence_bullet.bench env
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info
