@@ -83,14 +83,13 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         model = DoubleDQN.load(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), env=env)
         reset = not resume_rl
         if resume_rl:
-            model.load_replay_buffer(out / "replay_buffer.pkl")
+            if model.num_timesteps < d.total_timesteps:  # a finished run needs no buffer to be tested again
+                model.load_replay_buffer(out / "replay_buffer.pkl")
             state = json.loads((out / "state.json").read_text())
             schedule.load_state_dict(state["curriculum"])
             v = state["validation"]
             validation.episodes, validation.best, validation.bad, validation.history = (
                 v["episodes"], v["best"], v["bad"], v["history"])
-        if d.demo_paths > 0 and d.demo_in_batch > 0:  # the demonstrations are rebuilt (deterministic), not saved
-            model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
     else:
         model = DoubleDQN(
             "MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
@@ -129,6 +128,9 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             if d.demo_in_batch > 0:
                 model.set_demonstrations(demos, seed)
     remaining = d.total_timesteps - model.num_timesteps
+    if remaining > 0 and model.demonstrations is None and d.demo_paths > 0 and d.demo_in_batch > 0:
+        # resumed: the demonstrations are rebuilt (deterministic from the seed), not saved
+        model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,
                                   _Checkpoint(out, d.checkpoint_steps, schedule, validation)])
