@@ -24,7 +24,7 @@ import numpy as np
 from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.errors import ConfigError
-from cadence_bullet.perception.predict import pred_array
+from cadence_bullet.perception.predict import pred_array, predict_views
 from cadence_bullet.world.motion import HEADINGS_DEG, GridMotion
 
 
@@ -116,8 +116,6 @@ class LiveBackend:
         return self._view[1], self._view[2]
 
     def depth_cm(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:
-        from cadence_bullet.perception.predict import predict_views
-
         rgb, depth = self._render(ix, iy, heading)
         if self.ground_truth:
             return depth

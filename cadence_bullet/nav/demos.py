@@ -10,6 +10,7 @@ left for the RL to learn from the energy term.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,6 +122,20 @@ def large_margin_loss(q: th.Tensor, expert: th.Tensor, margin: float) -> th.Tens
     return (best_any - best_expert).mean()
 
 
+@contextmanager
+def learning_rate_of(optimizer, learning_rate: float | None):
+    """Run the block at ``learning_rate`` (None: unchanged), then restore each group's own rate."""
+    saved = [g["lr"] for g in optimizer.param_groups]
+    if learning_rate is not None:
+        for g in optimizer.param_groups:
+            g["lr"] = learning_rate
+    try:
+        yield
+    finally:
+        for g, lr in zip(optimizer.param_groups, saved, strict=True):
+            g["lr"] = lr
+
+
 def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, batch_size: int = 256,
                        seed: int = 0, learning_rate: float | None = None) -> float:
     """Cross-entropy on the expert sets (``obs`` dict of (N, ...) arrays, ``expert`` (N, n_actions)
@@ -129,29 +144,24 @@ def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, ba
     action is expert)."""
     policy = model.policy
     policy.set_training_mode(True)
-    rl_rates = [g["lr"] for g in policy.optimizer.param_groups]
-    if learning_rate is not None:
-        for g in policy.optimizer.param_groups:
-            g["lr"] = learning_rate
     gen = np.random.default_rng(seed)
     n = len(expert)
     acc = 0.0
-    for _ in range(epochs):
-        order = gen.permutation(n)
-        correct = 0
-        for s in range(0, n, batch_size):
-            b = order[s:s + batch_size]
-            o, _ = policy.obs_to_tensor({k: v[b] for k, v in obs.items()})
-            q = model.q_net(o)
-            mask = th.as_tensor(expert[b], device=q.device)
-            loss = expert_cross_entropy(q, mask)
-            policy.optimizer.zero_grad()
-            loss.backward()
-            policy.optimizer.step()
-            correct += int(mask.gather(1, q.argmax(1, keepdim=True)).sum())
-        acc = correct / n
-    for g, lr in zip(policy.optimizer.param_groups, rl_rates, strict=True):
-        g["lr"] = lr
+    with learning_rate_of(policy.optimizer, learning_rate):
+        for _ in range(epochs):
+            order = gen.permutation(n)
+            correct = 0
+            for s in range(0, n, batch_size):
+                b = order[s:s + batch_size]
+                o, _ = policy.obs_to_tensor({k: v[b] for k, v in obs.items()})
+                q = model.q_net(o)
+                mask = th.as_tensor(expert[b], device=q.device)
+                loss = expert_cross_entropy(q, mask)
+                policy.optimizer.zero_grad()
+                loss.backward()
+                policy.optimizer.step()
+                correct += int(mask.gather(1, q.argmax(1, keepdim=True)).sum())
+            acc = correct / n
     model.q_net_target.load_state_dict(model.q_net.state_dict())
     policy.set_training_mode(False)
     return acc

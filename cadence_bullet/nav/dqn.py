@@ -18,7 +18,7 @@ from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
-from cadence_bullet.nav.demos import large_margin_loss
+from cadence_bullet.nav.demos import large_margin_loss, learning_rate_of
 
 
 class DepthStackExtractor(BaseFeaturesExtractor):
@@ -60,6 +60,11 @@ class DepthStackExtractor(BaseFeaturesExtractor):
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
         return th.cat([self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()], dim=1)
+
+
+def _cat(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> dict[str, th.Tensor]:
+    """Two Dict-observation batches as one (b cast to a's dtypes)."""
+    return {k: th.cat([a[k], b[k].to(a[k].dtype)]) for k in a}
 
 
 class DoubleDQN(DQN):
@@ -106,31 +111,30 @@ class DoubleDQN(DQN):
             next_q = th.gather(self.q_net_target(next_obs), 1, next_actions)
             return rewards + (1 - dones) * discounts * next_q
 
+    def _gradient_step(self, loss: th.Tensor) -> None:
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+        self.policy.optimizer.step()
+
     def pretrain_on_demonstrations(self, gradient_steps: int, learning_rate: float | None = None) -> float:
         """DQfD's pre-training phase: double-DQN TD plus the large-margin loss on batches of the
         attached demonstrations only, the target network synced every target_update_interval
         steps and at the end. Calibrates a classifier's outputs into Q-values before online RL.
         Returns the mean loss over the last 100 steps."""
         self.policy.set_training_mode(True)
-        rl_rates = [g["lr"] for g in self.policy.optimizer.param_groups]
-        for g in self.policy.optimizer.param_groups:
-            g["lr"] = rl_rates[0] if learning_rate is None else learning_rate
         losses = []
-        for i in range(gradient_steps):
-            obs, actions, rewards, next_obs, dones, expert = self._demo_batch(self.batch_size)
-            target = self._double_target(next_obs, rewards, dones, self.gamma)
-            q = self.q_net(obs)
-            loss = F.smooth_l1_loss(th.gather(q, 1, actions), target)
-            loss = loss + self.demo_weight * large_margin_loss(q, expert, self.demo_margin)
-            losses.append(loss.item())
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
-            if (i + 1) % self.target_update_interval == 0:
-                self.q_net_target.load_state_dict(self.q_net.state_dict())
-        for g, lr in zip(self.policy.optimizer.param_groups, rl_rates, strict=True):
-            g["lr"] = lr
+        with learning_rate_of(self.policy.optimizer, learning_rate):
+            for i in range(gradient_steps):
+                obs, actions, rewards, next_obs, dones, expert = self._demo_batch(self.batch_size)
+                target = self._double_target(next_obs, rewards, dones, self.gamma)
+                q = self.q_net(obs)
+                loss = F.smooth_l1_loss(th.gather(q, 1, actions), target)
+                loss = loss + self.demo_weight * large_margin_loss(q, expert, self.demo_margin)
+                losses.append(loss.item())
+                self._gradient_step(loss)
+                if (i + 1) % self.target_update_interval == 0:
+                    self.q_net_target.load_state_dict(self.q_net.state_dict())
         self.q_net_target.load_state_dict(self.q_net.state_dict())
         self.policy.set_training_mode(False)
         return float(np.mean(losses[-100:])) if losses else 0.0
@@ -142,13 +146,18 @@ class DoubleDQN(DQN):
         n_demo = round(batch_size * self.demo_fraction) if self.demonstrations is not None else 0
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size - n_demo, env=self._vec_normalize_env)
-            target = self.target_q_values(replay_data)
-            obs, actions = replay_data.observations, replay_data.actions.long()
-            if n_demo:
+            if not n_demo:
+                target = self.target_q_values(replay_data)
+                obs, actions = replay_data.observations, replay_data.actions.long()
+            else:  # one batch: replay samples first, then demonstrations; one target pass for both
                 d_obs, d_act, d_rew, d_next, d_done, expert = self._demo_batch(n_demo)
-                target = th.cat([target, self._double_target(d_next, d_rew, d_done, self.gamma)])
-                obs = {k: th.cat([obs[k], d_obs[k].to(obs[k].dtype)]) for k in obs}
-                actions = th.cat([actions, d_act])
+                discounts = getattr(replay_data, "discounts", None)
+                if discounts is None:
+                    discounts = th.full_like(replay_data.rewards, self.gamma)
+                target = self._double_target(
+                    _cat(replay_data.next_observations, d_next), th.cat([replay_data.rewards, d_rew]),
+                    th.cat([replay_data.dones, d_done]), th.cat([discounts, th.full_like(d_rew, self.gamma)]))
+                obs, actions = _cat(replay_data.observations, d_obs), th.cat([replay_data.actions.long(), d_act])
             q = self.q_net(obs)
             loss = F.smooth_l1_loss(th.gather(q, 1, actions), target)
             if n_demo:
@@ -156,10 +165,7 @@ class DoubleDQN(DQN):
                 margins.append(margin.item())
                 loss = loss + self.demo_weight * margin
             losses.append(loss.item())
-            self.policy.optimizer.zero_grad()
-            loss.backward()
-            th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-            self.policy.optimizer.step()
+            self._gradient_step(loss)
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", np.mean(losses))

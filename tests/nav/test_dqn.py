@@ -84,6 +84,8 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     longer = apply_overrides(cfg, {"dqn": {"total_timesteps": 800}})
     r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
     assert 800 <= r2["timesteps"] < 1200
+    (tmp_path / "run" / "replay_buffer.pkl").unlink()  # a finished run is tested again without its buffer
+    assert train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)["timesteps"] == r2["timesteps"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     assert timing["pretrain_s"] > 0 and timing["rl_s"] > 0 and timing["test_s"] > 0
 
