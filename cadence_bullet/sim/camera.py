@@ -32,6 +32,24 @@ def ray_length_factor(cfg: CameraConfig) -> np.ndarray:
     return np.sqrt(1.0 + u[None, :] ** 2 + v[:, None] ** 2).astype(np.float32)
 
 
+def projection_matrix(cfg: CameraConfig, far_m: float) -> list[float]:
+    """PyBullet's column-major 4x4 projection for the camera, sampling every pixel at its centre.
+
+    TinyRenderer rasterises at integer viewport coordinates, the top-left corner of each pixel,
+    where OpenGL (EGL) samples at pixel centres. For TinyRenderer the frustum is shifted by half a
+    pixel (+1/W, +1/H in normalised device coordinates: entries [0][2] and [1][2] of the matrix) so
+    that pixel (r, c) shows the ray through (c + 0.5, r + 0.5), the ray :func:`ray_length_factor`
+    and every analytic check assume. Without it oblique surfaces are off by up to half a pixel's
+    slope (2 % at 64x36) and objects spill one pixel past their edge.
+    """
+    m = list(p.computeProjectionMatrixFOV(fov=vertical_fov_deg(cfg), aspect=cfg.width_px / cfg.height_px,
+                                          nearVal=cfg.near_m, farVal=far_m))
+    if cfg.renderer == "tiny":
+        m[8] += 1.0 / cfg.width_px
+        m[9] += 1.0 / cfg.height_px
+    return m
+
+
 class Camera:
     """Renders (rgb, depth) at a pose; one instance per client and camera configuration.
 
@@ -44,8 +62,7 @@ class Camera:
         self.client = client
         self.cfg = cfg
         self.far_m = cfg.max_range_m + 1.0  # planar <= perspective, so nothing within range is cut
-        self.projection = p.computeProjectionMatrixFOV(
-            fov=vertical_fov_deg(cfg), aspect=cfg.width_px / cfg.height_px, nearVal=cfg.near_m, farVal=self.far_m)
+        self.projection = projection_matrix(cfg, self.far_m)
         self._factor = ray_length_factor(cfg) if cfg.depth_kind == "perspective" else None
         self._renderer = p.ER_TINY_RENDERER if cfg.renderer == "tiny" else p.ER_BULLET_HARDWARE_OPENGL
 

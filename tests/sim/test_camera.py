@@ -120,3 +120,93 @@ def test_egl_renderer_renders_the_world(tiny_world):
     assert rgb.shape == (36, 64, 3) and d_egl.shape == (36, 64) and rgb.std() > 5
     assert abs((d_egl == 255.0).mean() - (d_tiny == 255.0).mean()) < 0.1  # about the same sky
     assert 1.0 <= d_egl.min() and np.median(np.abs(d_egl - d_tiny) / d_tiny) < 0.1
+
+
+# -- depth is sampled at pixel centres: an independent ray/box intersection -------------------------
+
+# (centre, half extents, yaw deg, pitch deg) of oriented boxes, and the ground as a thin slab
+_BOXES = [((12.0, 3.0, 2.0), (1.5, 4.0, 3.0), 30.0, 0.0), ((6.0, -6.0, 1.0), (1.0, 1.0, 2.0), 60.0, 0.0),
+          ((-8.0, 10.0, 2.0), (2.0, 3.0, 2.5), 10.0, 25.0), ((3.0, 14.0, 2.0), (2.0, 2.0, 5.0), 45.0, -20.0),
+          ((-9.0, -7.0, 3.0), (1.5, 2.5, 1.0), 75.0, 35.0), ((0.0, 0.0, -0.5), (100.0, 100.0, 0.5), 0.0, 0.0)]
+
+
+def _rotation(yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    cy, sy = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    cp, sp = math.cos(math.radians(pitch_deg)), math.sin(math.radians(pitch_deg))
+    return np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]]) @ np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+
+
+def _analytic_depth(cfg: CameraConfig, pose, boxes) -> tuple[np.ndarray, np.ndarray]:
+    """(planar, perspective) depth and the id of the box hit through every pixel centre (slab method)."""
+    x, y, z, yaw, pitch = pose
+    w, h = cfg.width_px, cfg.height_px
+    fx = (w / 2) / math.tan(math.radians(cfg.hfov_deg) / 2)
+    u = (np.arange(w) + 0.5 - w / 2) / fx
+    v = (np.arange(h) + 0.5 - h / 2) / fx
+    pr, yr = math.radians(pitch), math.radians(yaw)
+    fwd = np.array([math.cos(pr) * math.cos(yr), math.cos(pr) * math.sin(yr), math.sin(pr)])
+    up = np.array([-math.sin(pr) * math.cos(yr), -math.sin(pr) * math.sin(yr), math.cos(pr)])
+    right = np.cross(fwd, up)
+    d = fwd + u[None, :, None] * right - v[:, None, None] * up  # (H, W, 3), unit length along the axis
+    best = np.full((h, w), np.inf)
+    which = np.full((h, w), -1)
+    for k, (c, half, byaw, bpitch) in enumerate(boxes):
+        rot = _rotation(byaw, bpitch)
+        o = rot.T @ (np.array([x, y, z]) - c)
+        dl = d @ rot  # rows: R^T d
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (-np.array(half) - o) / dl, (np.array(half) - o) / dl
+        tmin, tmax = np.minimum(t1, t2).max(-1), np.maximum(t1, t2).min(-1)
+        hit = (tmax >= tmin) & (tmin > 0) & (tmin < best)
+        best[hit], which[hit] = tmin[hit], k
+    return best, best * np.linalg.norm(d, axis=-1), which
+
+
+def _box_bodies(client, boxes):
+    for c, half, yaw, pitch in boxes:
+        q = p.getQuaternionFromEuler([0.0, math.radians(pitch), math.radians(yaw)])
+        vs = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.7, 0.4, 0.3, 1], physicsClientId=client)
+        p.createMultiBody(0, -1, vs, c, q, physicsClientId=client)
+
+
+@pytest.mark.parametrize("size", [(64, 36), (128, 72), (256, 144)])
+@pytest.mark.parametrize("kind", ["planar", "perspective"])
+def test_depth_is_exact_at_pixel_centres_on_oblique_yawed_and_pitched_boxes(size, kind):
+    """Within 0.5 % of the analytic distance at every pixel whose neighbours see the same surface
+    (a pixel on a silhouette may be either side: its centre lies within a hair of the edge), and
+    sky wherever the pixel and its neighbours see nothing. Corner sampling errs by up to 2 %."""
+    c = connect()
+    _box_bodies(c, _BOXES)
+    cfg = CameraConfig(width_px=size[0], height_px=size[1], depth_kind=kind)
+    cam = Camera(c, cfg)
+    checked = 0
+    for yaw in (0.0, 90.0, 225.0):
+        for pitch in (-15.0, 0.0, 20.0):
+            _, depth = cam.render(0.0, 0.0, 4.0, yaw, pitch)
+            planar, persp, which = _analytic_depth(cfg, (0.0, 0.0, 4.0, yaw, pitch), _BOXES)
+            ref = planar if kind == "planar" else persp
+            pad = np.pad(which, 1, mode="edge")
+            same = np.ones_like(which, bool)
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    same &= pad[1 + dr:1 + dr + which.shape[0], 1 + dc:1 + dc + which.shape[1]] == which
+            inner = same & (which >= 0) & (ref < cfg.max_range_m)
+            assert np.allclose(depth[inner], ref[inner], rtol=0.005), (yaw, pitch)
+            assert (depth[same & (which < 0)] == cfg.max_range_m).all(), (yaw, pitch)
+            checked += inner.sum()
+    p.disconnect(c)
+    assert checked > 0.3 * 9 * size[0] * size[1]  # the test saw surfaces, not only sky
+
+
+def test_objects_end_at_their_true_edge():
+    """The issue's case: a face in the plane x = 6 m, y in [0, 5] m, below z = 4 m; camera at
+    (0, 0, 4) facing +x, 64x36 planar. Pixels whose centre ray passes beside or above it see sky."""
+    c = connect()
+    _box_bodies(c, [((6.5, 2.5, 2.0), (0.5, 2.5, 2.0), 0.0, 0.0)])
+    cfg = CameraConfig(width_px=64, height_px=36, depth_kind="planar")
+    _, depth = Camera(c, cfg).render(0.0, 0.0, 4.0, 0.0)
+    planar, _, which = _analytic_depth(cfg, (0.0, 0.0, 4.0, 0.0, 0.0), [((6.5, 2.5, 2.0), (0.5, 2.5, 2.0), 0, 0)])
+    p.disconnect(c)
+    assert depth[20, 32] == 255.0 and depth[17, 20] == 255.0
+    assert np.array_equal(depth < 255.0, which >= 0)
+    assert np.allclose(depth[which >= 0], planar[which >= 0], rtol=0.005)
