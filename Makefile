@@ -11,8 +11,9 @@ SEED ?= 7
 WORLD := worlds/$(PRESET)-$(SEED)
 RUNS := runs/$(PRESET)-$(SEED)
 MODEL := $(RUNS)/mde-slim-I
-# environment steps per navigation policy in the demo (the README's figures: see there)
-NAV_STEPS ?= 100000
+# environment steps per navigation policy; empty: the preset's dqn.total_timesteps
+NAV_STEPS ?=
+TIMESTEPS := $(if $(NAV_STEPS),--timesteps $(NAV_STEPS),)
 
 .PHONY: demo test lint bench clean install
 
@@ -35,11 +36,11 @@ demo: $(STAMP)
 	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out runs/mde-experiments-$(PRESET)
 	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 \
-		--timesteps $(NAV_STEPS) --out $(RUNS)/ground-truth-s0
+		$(TIMESTEPS) --out $(RUNS)/ground-truth-s0
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode static --static-rho 1 --seed 0 \
-		--timesteps $(NAV_STEPS) --out $(RUNS)/static-1-s0
+		$(TIMESTEPS) --out $(RUNS)/static-1-s0
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode adaptive --rhos 1,0.5,0.25,0.125,0 \
-		--seed 0 --timesteps $(NAV_STEPS) --out $(RUNS)/adaptive-I-s0
+		--seed 0 $(TIMESTEPS) --out $(RUNS)/adaptive-I-s0
 	$(PY) scripts/evaluate.py --preset $(PRESET) --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
 	$(PY) scripts/nav_report.py --preset $(PRESET) --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
 		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
@@ -47,9 +48,12 @@ demo: $(STAMP)
 	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md,"
 	@echo "           $(RUNS)/*/test.json, $(RUNS)/adaptive-I-s0/eval_test_live.json, $(RUNS)/report/"
 
+# the numerics-sensitive tests run a second time on ATen's portable kernels (no AVX2/AVX-512), as
+# on a CPU other than this one: they must hold whatever SIMD path torch picks
 test: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests
 	$(VENV)/bin/pytest -n 2 -q
+	ATEN_CPU_CAPABILITY=default $(VENV)/bin/pytest -n 2 -q -m numerics
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check cadence_bullet scripts tests

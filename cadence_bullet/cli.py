@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import math
 import sys
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from cadence_bullet.errors import CadenceError
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="quick", help="tiny, quick (default) or paper")
     p.add_argument("--config", type=Path, default=None, help="YAML file of overrides, nested by section")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the preset's)")
+    p.add_argument("--seed", type=_seed, default=None, help="seed (default: the preset's)")
 
 
 def _config(args: argparse.Namespace):
@@ -114,15 +115,48 @@ def cmd_paths(args: argparse.Namespace) -> int:
 
 
 def _floats(text: str) -> list[float]:
+    """A flag of comma-separated finite numbers, fractions allowed: ``1,0.5,1/32``."""
+    out = []
+    for t in text.split(","):
+        num, _, den = t.strip().partition("/")
+        try:
+            v = float(num) / float(den) if den else float(num)
+        except (ValueError, ZeroDivisionError):
+            raise argparse.ArgumentTypeError(
+                f"expected comma-separated numbers like 1,0.5,1/32, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"expected finite numbers, got {t.strip()!r} in {text!r}")
+        out.append(v)
+    return out
+
+
+def _finite(text: str) -> float:
+    """A flag of one finite number."""
     try:
-        out = []
-        for t in text.split(","):
-            t = t.strip()
-            num, _, den = t.partition("/")
-            out.append(float(num) / float(den) if den else float(num))
-        return out
+        v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers like 1,0.5,1/32, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def _int_at_least(lowest: int):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < lowest:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {lowest}, got {v}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+_seed = _int_at_least(0)  # numpy's generators take non-negative seeds only
+_count = _int_at_least(1)
 
 
 def cmd_mde_bench(args: argparse.Namespace) -> int:
@@ -346,8 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(col)
     col.add_argument("--world", type=Path, required=True, help="world folder")
     col.add_argument("--out", type=Path, default=None, help="dataset folder (default datasets/WORLD)")
-    col.add_argument("--n", type=int, default=None, help="number of samples (default: the preset's)")
-    col.add_argument("--workers", type=int, default=None, help="parallel render processes")
+    col.add_argument("--n", type=_count, default=None, help="number of samples (default: the preset's)")
+    col.add_argument("--workers", type=_count, default=None, help="parallel render processes")
     col.add_argument("--split-mode", choices=("random", "quadrant"), default=None)
     col.add_argument("--quiet", action="store_true", help="no progress bar")
     col.set_defaults(func=cmd_collect)
@@ -356,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(cache)
     cache.add_argument("--world", type=Path, required=True, help="world folder")
     cache.add_argument("--out", type=Path, default=None, help="cache folder (default caches/WORLD)")
-    cache.add_argument("--workers", type=int, default=None, help="parallel render processes")
+    cache.add_argument("--workers", type=_count, default=None, help="parallel render processes")
     cache.add_argument("--quiet", action="store_true", help="no progress bar")
     cache.set_defaults(func=cmd_cache)
 
@@ -369,16 +403,16 @@ def build_parser() -> argparse.ArgumentParser:
     mde = sub.add_parser("mde", help="the slimmable depth network")
     msub = mde.add_subparsers(dest="action", required=True)
     bench = msub.add_parser("bench", help="measure latency (and power where readable); write an energy profile")
-    bench.add_argument("--alpha", type=float, default=256, help="width constant of the slimmable network")
+    bench.add_argument("--alpha", type=_finite, default=256, help="width constant of the slimmable network")
     bench.add_argument("--rhos", type=_floats, default=[1.0, 0.5, 0.25, 0.125], help="widths, e.g. 1,0.5,1/32")
     bench.add_argument("--sizes", type=_floats, default=None, help="static networks of these alphas instead")
     bench.add_argument("--device", default="cpu", help="cpu or cuda")
     bench.add_argument("--dataset", type=Path, default=None, help="images from this data set (default: generated)")
-    bench.add_argument("--images", type=int, default=10, help="distinct images")
-    bench.add_argument("--height", type=int, default=144)
-    bench.add_argument("--width", type=int, default=256)
-    bench.add_argument("--warmup", type=int, default=5)
-    bench.add_argument("--repeats", type=int, default=3)
+    bench.add_argument("--images", type=_count, default=10, help="distinct images")
+    bench.add_argument("--height", type=_count, default=144)
+    bench.add_argument("--width", type=_count, default=256)
+    bench.add_argument("--warmup", type=_int_at_least(0), default=5)
+    bench.add_argument("--repeats", type=_count, default=3)
     bench.add_argument("--out", type=Path, default=Path("models/energy/local-cpu.json"))
     bench.set_defaults(func=cmd_mde_bench)
 
@@ -386,23 +420,23 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(tr)
     tr.add_argument("--dataset", type=Path, required=True)
     tr.add_argument("--out", type=Path, required=True, help="model folder")
-    tr.add_argument("--alpha", type=int, default=None)
+    tr.add_argument("--alpha", type=_count, default=None)
     tr.add_argument("--rhos", type=_floats, default=None, help="widths, e.g. 1,0.5,0.25,0.125 or 1,1/32,1/64")
-    tr.add_argument("--epochs", type=int, default=None)
-    tr.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    tr.add_argument("--epochs", type=_count, default=None)
+    tr.add_argument("--threads", type=_count, default=2, help="torch CPU threads")
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_mde_train)
 
     ev = msub.add_parser("eval", help="metrics per width on the test split and the hold-out quadrant")
     ev.add_argument("--model", type=Path, required=True)
     ev.add_argument("--dataset", type=Path, default=None, help="default: the one the model was trained on")
-    ev.add_argument("--threads", type=int, default=2)
+    ev.add_argument("--threads", type=_count, default=2)
     ev.set_defaults(func=cmd_mde_eval)
 
     pr = msub.add_parser("predict", help="add the model's predictions at every width to an observation cache")
     pr.add_argument("--cache", type=Path, required=True)
     pr.add_argument("--model", type=Path, required=True)
-    pr.add_argument("--threads", type=int, default=2)
+    pr.add_argument("--threads", type=_count, default=2)
     pr.add_argument("--quiet", action="store_true")
     pr.set_defaults(func=cmd_mde_predict)
 
@@ -410,10 +444,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(ex)
     ex.add_argument("--dataset", type=Path, default=None, help="default datasets/PRESET-SEED")
     ex.add_argument("--out", type=Path, default=None, help="default runs/mde-experiments-PRESET")
-    ex.add_argument("--epochs-each", type=int, default=3, help="epochs per network")
-    ex.add_argument("--images-per-epoch", type=int, default=3000, help="training images per epoch (0: all)")
-    ex.add_argument("--n-test", type=int, default=2000, help="test images the curves are measured on")
-    ex.add_argument("--threads", type=int, default=2)
+    ex.add_argument("--epochs-each", type=_count, default=3, help="epochs per network")
+    ex.add_argument("--images-per-epoch", type=_int_at_least(0), default=3000,
+                    help="training images per epoch (0: all)")
+    ex.add_argument("--n-test", type=_count, default=2000, help="test images the curves are measured on")
+    ex.add_argument("--threads", type=_count, default=2)
     ex.set_defaults(func=cmd_mde_experiments)
 
     tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
@@ -423,10 +458,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
     tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
     tr.add_argument("--rhos", type=_floats, default=None, help="adaptive widths, e.g. 1,0.5,0.25,0.125,0")
-    tr.add_argument("--static-rho", type=float, default=1.0, help="width of the static pipeline")
-    tr.add_argument("--timesteps", type=int, default=None)
+    tr.add_argument("--static-rho", type=_finite, default=1.0, help="width of the static pipeline")
+    tr.add_argument("--timesteps", type=_count, default=None)
     tr.add_argument("--out", type=Path, required=True)
-    tr.add_argument("--threads", type=int, default=2)
+    tr.add_argument("--threads", type=_count, default=2)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_train)
 
@@ -442,7 +477,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--split", choices=("val", "test"), default="test")
     ev2.add_argument("--backend", choices=("cache", "live"), default="cache",
                      help="live: PyBullet drone and camera with the depth network in the loop")
-    ev2.add_argument("--n-paths", type=int, default=None, help="evaluate an even spread of this many paths")
+    ev2.add_argument("--n-paths", type=_count, default=None, help="evaluate an even spread of this many paths")
     ev2.set_defaults(func=cmd_evaluate)
     return parser
 

@@ -15,6 +15,7 @@ from cadence_bullet.world.build import generate_world, world_solids
 from cadence_bullet.world.layout import generate_objects
 from cadence_bullet.world.motion import GridMotion
 from cadence_bullet.world.occupancy import build_grids
+from cadence_bullet.world.spec import load_grids
 
 
 def run(seed: int = 7, log=print) -> dict:
@@ -23,7 +24,7 @@ def run(seed: int = 7, log=print) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         world = Path(tmp) / "quick"
         generate_world(cfg.world, seed, "quick", world)
-        occ = np.load(world / "occupancy.npz")["occupied"]
+        occ = load_grids(world)[2]["occupied"]
         # 1 worker on 4 chunks (a rate), then the whole cache with 2 workers
         t = time.perf_counter()
         s1 = build_cache(world, Path(tmp) / "c1", cfg, progress=False, only_chunks=[0, 1, 2, 3])

@@ -110,12 +110,11 @@ def build_cache(world_dir: str | Path, out: str | Path, cfg: Preset, progress: b
 
     ``only_chunks`` renders just those chunks and writes no manifest (for benchmarks).
     """
-    from cadence_bullet.world.spec import validate_world_dir
+    from cadence_bullet.world.spec import load_grids
 
-    world_dir, out = Path(world_dir), Path(out)
-    world, wcfg = validate_world_dir(world_dir)
-    with np.load(world_dir / world["occupancy"]["file"]) as z:
-        occupied = z["occupied"]
+    world_dir, out = Path(world_dir).resolve(), Path(out)
+    world, wcfg, grids = load_grids(world_dir)
+    occupied = grids["occupied"]
     request = {"schema_version": SCHEMA_VERSION,
                "world": {"seed": world["seed"], "preset": world["preset"],
                          "world_json_sha256": sha256_file(world_dir / "world.json")},

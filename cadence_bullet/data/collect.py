@@ -127,12 +127,11 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
         WorldSpecError: the world folder is missing or malformed.
         DatasetError: ``out`` holds a data set made with other settings.
     """
-    from cadence_bullet.world.spec import validate_world_dir
+    from cadence_bullet.world.spec import load_grids
 
-    world_dir, out = Path(world_dir), Path(out)
-    world, wcfg = validate_world_dir(world_dir)
-    with np.load(world_dir / world["occupancy"]["file"]) as z:
-        occupied = z["occupied"]
+    world_dir, out = Path(world_dir).resolve(), Path(out)
+    world, wcfg, grids = load_grids(world_dir)
+    occupied = grids["occupied"]
     cc = cfg.collect
     request = {
         "schema_version": SCHEMA_VERSION,

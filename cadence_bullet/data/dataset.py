@@ -9,7 +9,7 @@ import torch
 from torch.utils.data import Dataset
 
 from cadence_bullet.data.collect import SPLITS
-from cadence_bullet.data.shards import read_manifest
+from cadence_bullet.data.shards import read_manifest, verify_manifest_shards
 from cadence_bullet.errors import DatasetError
 
 
@@ -30,7 +30,14 @@ class RGBDDataset(Dataset):
         self.manifest = read_manifest(self.folder, "scripts/collect_rgbd.py")
         if split != "all" and split not in SPLITS:
             raise DatasetError(f"split {split!r} is not one of {', '.join(SPLITS)}, all")
-        labels = np.load(self.folder / self.manifest["splits"]["file"])
+        verify_manifest_shards(self.folder, self.manifest, "scripts/collect_rgbd.py")
+        try:
+            labels = np.load(self.folder / self.manifest["splits"]["file"], allow_pickle=False)
+        except (OSError, ValueError, KeyError) as e:
+            raise DatasetError(f"{self.folder}: split labels unreadable ({type(e).__name__}: {e})") from None
+        if labels.shape != (self.manifest.get("n_samples", len(labels)),):
+            raise DatasetError(f"{self.folder / self.manifest['splits']['file']}: {labels.shape} labels for "
+                               f"{self.manifest.get('n_samples')} samples")
         self.indices = np.arange(len(labels)) if split == "all" else np.flatnonzero(labels == SPLITS.index(split))
         self._starts = np.array([s["start"] for s in self.manifest["shards"]])
         self._maps: dict[int, dict[str, np.ndarray]] = {}

@@ -24,8 +24,8 @@ import numpy as np
 
 from cadence_bullet.config import PathsConfig, Preset
 from cadence_bullet.data.planning import Planner
+from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
-from cadence_bullet.world.motion import GridMotion
 
 SPLITS = ("train", "val", "test")
 SCHEMA_VERSION = 1
@@ -58,8 +58,20 @@ class PathSet:
 
     @classmethod
     def load(cls, path: Path) -> PathSet:
-        with np.load(path) as z:
-            return cls(**{f.name: z[f.name] for f in dataclasses.fields(cls)})
+        """Read one split's file; DatasetError with one line for a missing or malformed one."""
+        path = Path(path)
+        if not path.is_file():
+            raise DatasetError(f"{path}: missing (run scripts/make_paths.py first)")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                ps = cls(**{f.name: z[f.name] for f in dataclasses.fields(cls)})
+        except (OSError, ValueError, KeyError, EOFError) as e:
+            raise DatasetError(f"{path}: not a path set ({type(e).__name__}: {e})") from None
+        if (ps.start.shape != (len(ps), 3) or ps.target.shape != (len(ps), 2) or len(ps.offsets) != len(ps) + 1
+                or ps.offsets[-1] != len(ps.actions)):
+            raise DatasetError(f"{path}: inconsistent array shapes (corrupt path set)")
+        return ps
+
 
     @classmethod
     def from_rows(cls, rows: list[tuple], edges: tuple[int, ...]) -> PathSet:
@@ -70,6 +82,26 @@ class PathSet:
                    length=lengths, level=level_of(lengths, edges).astype(np.int8),
                    actions=np.concatenate(acts) if acts else np.zeros(0, np.int8),
                    offsets=np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)]))
+
+
+def load_path_sets(paths_dir: str | Path) -> tuple[dict, dict[str, PathSet]]:
+    """The manifest and the train, val and test sets of a ``make_paths`` folder.
+
+    Raises:
+        DatasetError: the folder, its manifest or a split is missing or malformed.
+    """
+    import json
+
+    paths_dir = Path(paths_dir)
+    mpath = paths_dir / "manifest.json"
+    if not mpath.is_file():
+        raise DatasetError(f"{mpath}: missing (not a path-set folder; run scripts/make_paths.py first)")
+    try:
+        manifest = json.loads(mpath.read_text())
+        manifest["request"]["world_json_sha256"]
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise DatasetError(f"{mpath}: malformed ({type(e).__name__}: {e})") from None
+    return manifest, {s: PathSet.load(paths_dir / f"{s}.npz") for s in SPLITS}
 
 
 def _sample_split(planner: Planner, region: np.ndarray, count: int, cfg: PathsConfig,
@@ -130,12 +162,15 @@ def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int) -
 
     Deterministic under ``seed``; a rerun with the same inputs over a complete folder does nothing.
     """
-    from cadence_bullet.world.spec import validate_world_dir
+    from cadence_bullet.sim.moves import world_motion
+    from cadence_bullet.world.spec import load_grids
 
-    world_dir, out = Path(world_dir), Path(out)
-    world, wcfg = validate_world_dir(world_dir)
+    world_dir, out = Path(world_dir).resolve(), Path(out)
+    world, wcfg, grids = load_grids(world_dir)
+    motion, moves = world_motion(world_dir, cfg.drone)
     request = {"world_json_sha256": sha256_file(world_dir / "world.json"), "seed": int(seed),
-               "paths": dataclasses.asdict(cfg.paths), "move_magnitudes_m": list(cfg.drone.move_magnitudes_m)}
+               "paths": dataclasses.asdict(cfg.paths), "move_magnitudes_m": list(cfg.drone.move_magnitudes_m),
+               "moves": moves, "world": {"seed": world["seed"], "preset": world["preset"]}}
     manifest_path = out / "manifest.json"
     if manifest_path.is_file():
         import json
@@ -143,9 +178,7 @@ def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int) -
         old = json.loads(manifest_path.read_text())
         if old.get("request") == json.loads(json.dumps(request)) and all((out / f"{s}.npz").is_file() for s in SPLITS):
             return old
-    with np.load(world_dir / world["occupancy"]["file"]) as z:
-        occupied, holdout = z["occupied"], z["holdout"]
-    motion = GridMotion(occupied, wcfg.grid_res_m, cfg.drone.move_magnitudes_m)
+    holdout = grids["holdout"]
     planner = Planner(motion, wcfg.grid_res_m, cfg.paths.goal_radius_m)
     counts = {"train": cfg.paths.n_train, "val": cfg.paths.n_val, "test": cfg.paths.n_test}
     regions = {"train": ~holdout, "val": holdout, "test": holdout}

@@ -6,9 +6,15 @@ the sidecar is written last, so its presence with matching checksums means the s
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import io
 import json
 import multiprocessing as mp
+import os
+import signal
+import threading
+import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
@@ -52,6 +58,39 @@ def remove_stale_temp_files(folder: Path) -> None:
         stale.unlink()
 
 
+def _exit_with_parent() -> None:
+    """In a worker: die quietly when the parent process dies, instead of printing a traceback.
+
+    A worker of a killed parent would finish its job and fail to send the result
+    (BrokenPipeError), and a Ctrl-C would raise KeyboardInterrupt in every worker. The kernel's
+    parent-death signal (Linux) ends the worker at once; elsewhere a thread polls the parent.
+    Shard files are written atomically, so a worker ended mid-job leaves nothing half-written.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and ends the pool
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        pr_set_pdeathsig = 1
+        if libc.prctl(pr_set_pdeathsig, signal.SIGKILL, 0, 0, 0) == 0:
+            if os.getppid() != parent:  # the parent died before the signal was armed
+                os._exit(0)
+            return
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.2)
+        os._exit(0)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _init_pool_worker(init: Callable, *initargs) -> None:
+    _exit_with_parent()
+    init(*initargs)
+
+
 def run_jobs(fn: Callable, jobs: list, init: Callable, initargs: tuple, workers: int, progress: bool,
              total: int, done: int, desc: str, unit: str = "view") -> int:
     """Run ``fn(job) -> items`` over jobs, in ``workers`` spawned processes (each runs ``init``
@@ -70,7 +109,7 @@ def run_jobs(fn: Callable, jobs: list, init: Callable, initargs: tuple, workers:
                 bar.update(k)
         else:
             ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no PyBullet state is inherited
-            with ctx.Pool(min(workers, len(jobs)), initializer=init, initargs=initargs) as pool:
+            with ctx.Pool(min(workers, len(jobs)), initializer=_init_pool_worker, initargs=(init, *initargs)) as pool:
                 for k in pool.imap_unordered(fn, jobs):
                     finished += k
                     bar.update(k)
@@ -98,6 +137,32 @@ def check_or_write_request(path: Path, request: dict) -> None:
                                "choose another --out or delete the folder")
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_json(path, request)
+
+
+_VERIFIED: set[tuple] = set()  # (file, size, mtime_ns) already checked in this process
+
+
+def verify_manifest_shards(folder: Path, manifest: dict, made_by: str) -> None:
+    """Check every shard file listed in a manifest against its recorded sha256, once per process.
+
+    Raises:
+        DatasetError: a file is missing, truncated or overwritten, naming it and the script that
+        renders it again.
+    """
+    for entry in manifest.get("shards", []):
+        for name, rel in entry["files"].items():
+            path = Path(folder) / rel
+            try:
+                st = path.stat()
+            except FileNotFoundError:
+                raise DatasetError(f"{path}: missing (rerun {made_by} to render it again)") from None
+            key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+            if key in _VERIFIED:
+                continue
+            if sha256_file(path) != entry["sha256"][name]:
+                raise DatasetError(f"{path}: does not match its checksum in manifest.json (truncated or "
+                                   f"overwritten; rerun {made_by} to render it again)")
+            _VERIFIED.add(key)
 
 
 def read_manifest(folder: Path, made_by: str) -> dict:

@@ -7,11 +7,14 @@ Both backends answer the same two questions, on the flight grid:
 - ``depth_cm(ix, iy, heading, rho)`` -> (H, W) uint16 centimetres at the camera's resolution: the
   rendered depth (``ground_truth``) or the depth network's prediction at width rho.
 
-``CacheBackend`` looks both up (the occupancy grid's motion model, the observation cache with the
-network's predictions): no PyBullet, no network, ~100,000 steps/s. ``LiveBackend`` flies the
-ray-tested drone in PyBullet, renders the camera and runs the slimmable network on the image,
-quantised like the cache (centimetres), so that the same episode and actions give the same
-observations.
+``CacheBackend`` looks both up (the table of the live drone's free steps, computed once per world
+by :mod:`cadence_bullet.sim.moves`; the observation cache with the network's predictions): no
+PyBullet, no network, ~100,000 steps/s. ``LiveBackend`` flies the ray-tested drone in PyBullet,
+renders the camera and runs the slimmable network on the image, quantised like the cache
+(centimetres), so that the same episode and actions give the same moves and observations.
+
+Each backend names its world (``world_sha256``, the checksum of world.json) and its motion
+(``moves_key``), so that the env can refuse a path set planned on another world.
 """
 
 from __future__ import annotations
@@ -23,9 +26,9 @@ import numpy as np
 
 from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
-from cadence_bullet.errors import ConfigError
+from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.perception.predict import pred_array, predict_views
-from cadence_bullet.world.motion import HEADINGS_DEG, GridMotion
+from cadence_bullet.world.motion import HEADINGS_DEG
 
 
 class CacheBackend:
@@ -37,13 +40,23 @@ class CacheBackend:
     """
 
     def __init__(self, cache_dir: str | Path, cfg: Preset, ground_truth: bool, model: str | None = None):
+        from cadence_bullet.sim.moves import world_motion
+
         self.cache = Cache(cache_dir)
         grid = self.cache.manifest["grid"]
         self.res, self.size_m, self.n = grid["grid_res_m"], grid["size_m"], grid["cells"]
         self.world_dir = Path(self.cache.manifest["world_dir"])
-        with np.load(self.world_dir / "occupancy.npz") as z:
-            self.occupied = z["occupied"]
-        self.motion = GridMotion(self.occupied, self.res, cfg.drone.move_magnitudes_m)
+        if not (self.world_dir / "world.json").is_file():
+            raise DatasetError(f"{Path(cache_dir) / 'manifest.json'}: its world {self.world_dir} is not there "
+                               "(moved or deleted? rebuild the cache from the world folder)")
+        self.world_sha256 = self.cache.manifest["world"]["world_json_sha256"]
+        from cadence_bullet.world.spec import world_checksum
+
+        if world_checksum(self.world_dir) != self.world_sha256:
+            raise DatasetError(f"{cache_dir}: built from another world than the one now at {self.world_dir} "
+                               "(world.json changed); rebuild the cache")
+        self.motion, self.moves_key = world_motion(self.world_dir, cfg.drone)
+        self.occupied = self.motion.occupied
         self.ground_truth = ground_truth
         preds = self.cache.manifest.get("predictions", {})
         self.model_sha = model or self.cache.manifest.get("latest_predictions")
@@ -79,14 +92,18 @@ class LiveBackend:
     def __init__(self, world_dir: str | Path, cfg: Preset, ground_truth: bool, model_dir: str | Path | None = None):
         from cadence_bullet.sim.camera import Camera
         from cadence_bullet.sim.drone import KinematicDrone
+        from cadence_bullet.sim.moves import world_motion
         from cadence_bullet.sim.scene import connect, load_world
+        from cadence_bullet.world.spec import world_checksum
 
         self.world_dir = Path(world_dir)
         self.scene = load_world(self.world_dir, client=connect(egl=cfg.camera.renderer == "egl"))
         wcfg = self.scene.cfg
         self.res, self.size_m, self.n = wcfg.grid_res_m, wcfg.size_m, wcfg.grid_cells
         self.occupied = self.scene.grids["occupied"]
-        self.motion = GridMotion(self.occupied, self.res, cfg.drone.move_magnitudes_m)  # for planners, baselines
+        self.world_sha256 = world_checksum(self.world_dir)
+        # the same table the cache flies on, for planners and baselines; the drone below flies live
+        self.motion, self.moves_key = world_motion(self.world_dir, cfg.drone, scene=self.scene)
         self.drone = KinematicDrone(self.scene, cfg.drone)
         self.camera = Camera(self.scene.client, cfg.camera)
         self.ground_truth = ground_truth

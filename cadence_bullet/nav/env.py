@@ -42,9 +42,9 @@ from gymnasium import spaces
 from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.data.curriculum import CurriculumSampler
-from cadence_bullet.data.paths import PathSet
+from cadence_bullet.data.paths import load_path_sets
 from cadence_bullet.energy.profile import load_profile
-from cadence_bullet.errors import ConfigError
+from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
 
@@ -111,7 +111,16 @@ class CadenceNavEnv(gym.Env):
         self.res, self.size_m, self.n = self.backend.res, self.backend.size_m, self.backend.n
         self.motion = self.backend.motion
         self.n_motion = len(self.motion.actions)
-        self.paths = {s: PathSet.load(Path(paths_dir) / f"{s}.npz") for s in ("train", "val", "test")}
+        paths_manifest, self.paths = load_path_sets(paths_dir)
+        req = paths_manifest["request"]
+        if req["world_json_sha256"] != self.backend.world_sha256:
+            w = req.get("world", {})
+            raise DatasetError(f"{paths_dir}: planned on another world (preset {w.get('preset', '?')}, seed "
+                               f"{w.get('seed', '?')}) than the {backend} backend's {self.backend.world_dir}; "
+                               "give a path set and a cache of the same world")
+        if req.get("moves") != self.backend.moves_key:
+            raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
+                               f"{req.get('moves')} vs {self.backend.moves_key}); rerun scripts/make_paths.py")
         self.profile = load_profile(cfg.energy.profile)
         self.alpha = self.backend.alpha
         if mode == "adaptive":

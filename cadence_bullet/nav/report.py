@@ -135,9 +135,10 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
         st = _rho_stats(adaptive[0]["paths"])
         fig, ax = plt.subplots(figsize=(5, 4.4))
         if world_dir is not None and (world_dir / "occupancy.npz").is_file():
-            with np.load(world_dir / "occupancy.npz") as z:
-                occ = z["occupied"]
-            size = json.loads((world_dir / "world.json").read_text())["config"]["size_m"]
+            from cadence_bullet.world.spec import load_grids
+
+            _, wcfg, grids = load_grids(world_dir)
+            occ, size = grids["occupied"], wcfg.size_m
             half = size / 2
             ax.imshow(occ.T, origin="lower", extent=(-half, half, -half, half), cmap="Greys", alpha=0.35)
         sc = ax.scatter(st["x"], st["y"], c=st["rho"], s=6, cmap="viridis", vmin=0, vmax=1)

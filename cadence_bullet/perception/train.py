@@ -199,11 +199,17 @@ def load_model(folder: str | Path) -> SlimmableDepthNet:
     folder = Path(folder)
     try:
         cfg = json.loads((folder / "config.json").read_text())["network"]
+        net = SlimmableDepthNet(cfg["alpha"], tuple(cfg["rhos"]), cfg["max_depth"])
     except FileNotFoundError:
         raise DatasetError(f"{folder / 'config.json'}: missing (train the model first)") from None
-    net = SlimmableDepthNet(cfg["alpha"], tuple(cfg["rhos"]), cfg["max_depth"])
+    except (ValueError, KeyError, TypeError) as e:
+        raise DatasetError(f"{folder / 'config.json'}: malformed ({type(e).__name__}: {e})") from None
     weights = folder / "best.safetensors"
     if not weights.is_file():
         raise DatasetError(f"{weights}: missing (training has not finished an epoch)")
-    net.load_state_dict(load_file(str(weights)))
+    try:
+        net.load_state_dict(load_file(str(weights)))
+    except Exception as e:  # noqa: BLE001 (safetensors' error type, torch's size mismatch: any means unusable)
+        raise DatasetError(f"{weights}: unreadable or not this network's weights (truncated or corrupt?): "
+                           f"{type(e).__name__}: {str(e).splitlines()[0][:160]}") from None
     return net.eval()

@@ -4,10 +4,13 @@ The drone sits on a cell centre of the flight grid at the world's flight altitud
 the headings 0, 90, 180, 270 degrees (0 faces +x, counter-clockwise positive). Actions, in index
 order: rotate clockwise 90, rotate counter-clockwise 90, then strafe right, strafe left and
 forward with each configured magnitude (20 actions for {1, 2, 4, 8, 16, 32} m). A move runs in
-steps of one cell; before each step the distance sensor looks along the move and the move stops
-short of a surface that the step would bring closer than ``collision_threshold_m``, or of the
-map edge. Collisions never happen and never end anything. The same model on the occupancy grid,
-without PyBullet, is :class:`cadence_bullet.world.motion.GridMotion` (the drone in cache mode).
+steps of one cell; a step is free (:meth:`KinematicDrone.free_steps`, the one definition) when the
+next cell is on the map and free in the flight grid and the distance sensor, looking along the
+step from the cell centre, reads at least one cell plus ``collision_threshold_m``; the move stops
+at the first step that is not. Collisions never happen and never end anything. The same model
+without PyBullet is :class:`cadence_bullet.world.motion.GridMotion` over the table of every free
+step that :func:`cadence_bullet.sim.moves.world_motion` computes with this drone (cache mode), so
+the two agree on every move by construction.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from cadence_bullet.errors import PoseError
 from cadence_bullet.sim.range_sensor import RangeSensor
 from cadence_bullet.sim.scene import Scene
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, Action, action_set, move_heading
+
+_STEP = np.array(HEADING_STEP)
 
 
 @dataclass(frozen=True)
@@ -114,15 +119,36 @@ class KinematicDrone:
         steps = int(round(a.magnitude_m / self.res))
         done, stopped = 0, None
         for _ in range(steps):
-            nx, ny = self.ix + dx, self.iy + dy
-            if not (0 <= nx < self.n and 0 <= ny < self.n):
-                stopped = "edge"
+            if not self.free_steps(np.array([self.ix]), np.array([self.iy]), np.array([h]))[0]:
+                nx, ny = self.ix + dx, self.iy + dy
+                stopped = "obstacle" if 0 <= nx < self.n and 0 <= ny < self.n else "edge"
                 break
-            x, y = self.cell_centre(self.ix, self.iy)
-            ahead = self.sensor.measure(np.array([[x, y, self.alt, HEADINGS_DEG[h]]]), ("forward",))[0, 0]
-            if ahead - self.res < self.cfg.collision_threshold_m:
-                stopped = "obstacle"
-                break
-            self.ix, self.iy = nx, ny
+            self.ix, self.iy = self.ix + dx, self.iy + dy
             done += 1
         return StepResult(a, self.ix, self.iy, self.heading, done * self.res, stopped is not None, stopped)
+
+    def free_steps(self, ix: np.ndarray, iy: np.ndarray, heading: np.ndarray) -> np.ndarray:
+        """Whether one step from cells (ix, iy) in headings 0..3 is free: the one definition.
+
+        The next cell is on the map and free in the flight grid, and the distance sensor's forward
+        bundle cast from the cell centre along the step reads at least ``grid_res_m +
+        collision_threshold_m``. Ray tests are exact and independent of how many are batched, so
+        this gives the same answer for one step of a live flight and for the whole table at once.
+
+        Args:
+            ix, iy, heading: (M,) int arrays.
+
+        Returns:
+            (M,) bool.
+        """
+        ix, iy, heading = (np.asarray(a, np.int64).ravel() for a in (ix, iy, heading))
+        nx, ny = ix + _STEP[heading, 0], iy + _STEP[heading, 1]
+        ok = (nx >= 0) & (nx < self.n) & (ny >= 0) & (ny < self.n)
+        ok[ok] = ~self.scene.grids["occupied"][nx[ok], ny[ok]]
+        if ok.any():
+            x0 = -self.scene.cfg.size_m / 2
+            poses = np.stack([x0 + (ix[ok] + 0.5) * self.res, x0 + (iy[ok] + 0.5) * self.res,
+                              np.full(int(ok.sum()), self.alt), np.asarray(HEADINGS_DEG)[heading[ok]]], 1)
+            ahead = self.sensor.measure(poses, ("forward",))[:, 0]
+            ok[ok] = ahead - self.res >= self.cfg.collision_threshold_m
+        return ok

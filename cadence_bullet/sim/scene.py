@@ -14,7 +14,7 @@ from cadence_bullet.config import WorldConfig
 from cadence_bullet.errors import WorldSpecError
 from cadence_bullet.sim._bullet import pybullet as p
 from cadence_bullet.world.geometry import object_geometry
-from cadence_bullet.world.spec import validate_world_dir
+from cadence_bullet.world.spec import load_grids
 
 MAX_RAYS_PER_BATCH = 16383  # rayTestBatch silently returns nothing for 16,384 rays or more
 
@@ -53,31 +53,28 @@ def connect(egl: bool = False) -> int:
     return client
 
 
-def load_world(world_dir: str | Path, client: int | None = None, collision: bool = True) -> Scene:
+def load_world(world_dir: str | Path, client: int | None = None, collision: bool = True,
+               render: bool = True) -> Scene:
     """Validate ``world_dir`` and load it into ``client`` (a new DIRECT client when None).
 
     Args:
         world_dir: folder written by ``generate_world``.
         client: PyBullet client id.
         collision: also create the collision bodies (needed by ray tests and the drone).
+        render: also load the textured render meshes (needed by cameras).
 
     Raises:
         WorldSpecError: the folder or its world.json is missing, malformed or incomplete.
     """
     t0 = time.perf_counter()
     world_dir = Path(world_dir)
-    world, cfg = validate_world_dir(world_dir)
+    world, cfg, grids = load_grids(world_dir)
     if client is None:
         client = connect()
     kw = {"physicsClientId": client}
-    try:
-        with np.load(world_dir / world["occupancy"]["file"]) as z:
-            grids = {k: z[k] for k in z.files}
-    except (OSError, ValueError) as e:
-        raise WorldSpecError(f"{world_dir / world['occupancy']['file']}: unreadable ({e})") from None
     scene = Scene(client, world_dir, world, cfg, grids)
     textures: dict[str, int] = {}
-    for m in world["render_meshes"]:
+    for m in world["render_meshes"] if render else ():
         vs = p.createVisualShape(p.GEOM_MESH, fileName=str(world_dir / m["file"]), **kw)
         if vs < 0:
             raise WorldSpecError(f"{world_dir / m['file']}: PyBullet could not load this mesh")

@@ -41,26 +41,45 @@ def move_heading(heading: int, kind: ActionKind) -> int:
     return {"forward": heading, "strafe_right": (heading - 1) % 4, "strafe_left": (heading + 1) % 4}[kind]
 
 
+def steps_from_free(free: np.ndarray) -> np.ndarray:
+    """(4, n, n) bool: whether one step in each heading from each cell lands on a free cell of the map.
+
+    The occupancy-only definition of a free step; the drone's own (the occupancy and its distance
+    sensor) is :meth:`cadence_bullet.sim.drone.KinematicDrone.free_steps`.
+    """
+    n = free.shape[0]
+    out = np.zeros((4, n, n), bool)
+    out[0, :-1, :] = free[1:, :]
+    out[1, :, :-1] = free[:, 1:]
+    out[2, 1:, :] = free[:-1, :]
+    out[3, :, 1:] = free[:, :-1]
+    return out
+
+
+def run_lengths(step_free: np.ndarray) -> np.ndarray:
+    """(4, n, n) int32: how many steps in a row one can make in each heading from each cell.
+
+    Args:
+        step_free: (4, n, n) bool, ``step_free[h, ix, iy]``: one step in heading h from (ix, iy) is free.
+    """
+    n = step_free.shape[1]
+    run = np.zeros((4, n, n), np.int32)
+    # turn each heading into +x (axis 0 increasing), run back from the far edge, turn back
+    orient = (lambda a: a, lambda a: a.T, lambda a: a[::-1, :], lambda a: a[:, ::-1].T)
+    unorient = (lambda a: a, lambda a: a.T, lambda a: a[::-1, :], lambda a: a.T[:, ::-1])
+    for h in range(4):
+        f = orient[h](step_free[h])
+        r = np.zeros((n, n), np.int32)
+        for i in range(n - 2, -1, -1):
+            r[i] = np.where(f[i], r[i + 1] + 1, 0)
+        run[h] = unorient[h](r)
+    return run
+
+
 def free_run_lengths(free: np.ndarray) -> np.ndarray:
     """(4, n, n) int32: how many cells one can step in each heading from each cell before the next
     cell is occupied or off the map."""
-    n = free.shape[0]
-    run = np.zeros((4, n, n), np.int32)
-    # heading 0 (+x): run[ix] = free[ix+1] * (1 + run[ix+1]); the others by symmetry
-    for h, (dx, dy) in enumerate(HEADING_STEP):
-        f = free
-        if dx:
-            f = f if dx > 0 else f[::-1, :]
-        else:
-            f = (f.T if dy > 0 else f[:, ::-1].T)
-        r = np.zeros((n, n), np.int32)
-        for i in range(n - 2, -1, -1):
-            r[i] = np.where(f[i + 1], r[i + 1] + 1, 0)
-        if dx:
-            run[h] = r if dx > 0 else r[::-1, :]
-        else:
-            run[h] = r.T if dy > 0 else r.T[:, ::-1]
-    return run
+    return run_lengths(steps_from_free(free))
 
 
 class GridMotion:
@@ -70,14 +89,21 @@ class GridMotion:
         occupied: (n, n) bool, indexed [ix, iy].
         grid_res_m: cell size, metres; every magnitude must be a multiple of it.
         magnitudes_m: move magnitudes, metres.
+        step_free: (4, n, n) bool, which single steps are free (the live drone's definition, see
+            :func:`cadence_bullet.sim.moves.world_motion`); None: a step is free where it lands on a
+            free cell (:func:`steps_from_free`).
     """
 
-    def __init__(self, occupied: np.ndarray, grid_res_m: float, magnitudes_m: tuple[float, ...]):
+    def __init__(self, occupied: np.ndarray, grid_res_m: float, magnitudes_m: tuple[float, ...],
+                 step_free: np.ndarray | None = None):
         self.occupied = np.asarray(occupied, bool)
         self.n = self.occupied.shape[0]
         self.actions = action_set(magnitudes_m)
         self.steps = np.array([0, 0] + [int(round(a.magnitude_m / grid_res_m)) for a in self.actions[2:]])
-        self.run = free_run_lengths(~self.occupied)
+        self.step_free = steps_from_free(~self.occupied) if step_free is None else np.asarray(step_free, bool)
+        if self.step_free.shape != (4, self.n, self.n):
+            raise ValueError(f"step_free has shape {self.step_free.shape}, expected (4, {self.n}, {self.n})")
+        self.run = run_lengths(self.step_free)
         self._table: np.ndarray | None = None
 
     def step(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, int, str | None]:

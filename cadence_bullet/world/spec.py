@@ -196,3 +196,49 @@ def validate_world_dir(world_dir: Path, check_hashes: bool = False) -> tuple[dic
         if check_hashes and sha256_file(target) != entry.get("sha256"):
             _fail(path, f"{field}.sha256", f"{target} does not match its checksum (corrupt or edited)")
     return data, cfg
+
+
+# layers of occupancy.npz that every stage reads, with their dtype kind and whether they are (n, n)
+_GRID_LAYERS = {"occupied": ("b", True), "solid": ("b", True), "height": ("f", True), "quadrant": ("i", True),
+                "holdout": ("b", True), "centres_m": ("f", False)}
+
+
+def world_checksum(world_dir: Path) -> str:
+    """sha256 of world.json: it lists the checksum of every file of the world, so it names the world."""
+    return sha256_file(Path(world_dir) / "world.json")
+
+
+def load_grids(world_dir: Path) -> tuple[dict, WorldConfig, dict]:
+    """Validate a world folder and read its occupancy layers, checked against world.json.
+
+    Returns:
+        the parsed world.json, its WorldConfig, and the layers of
+        :func:`cadence_bullet.world.occupancy.build_grids` ((n, n) arrays indexed [ix, iy]).
+
+    Raises:
+        WorldSpecError: occupancy.npz is missing, unreadable, edited since generation (checksum), lacks
+        a layer, or holds grids whose shape is not the world's n x n cells.
+    """
+    world_dir = Path(world_dir)
+    data, cfg = validate_world_dir(world_dir)
+    path = world_dir / data["occupancy"]["file"]
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            grids = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as e:
+        raise WorldSpecError(f"{path}: unreadable ({type(e).__name__}: {e})") from None
+    n = cfg.grid_cells
+    for name, (kind, square) in _GRID_LAYERS.items():
+        if name not in grids:
+            raise WorldSpecError(f"{path}: layer {name!r} is missing")
+        a = grids[name]
+        want = (n, n) if square else (n,)
+        if a.shape != want or a.dtype.kind != kind:
+            raise WorldSpecError(f"{path}: layer {name!r} is {a.dtype} {a.shape}, expected {want} "
+                                 f"for the world's {n} x {n} cells of {cfg.grid_res_m:g} m")
+    if sha256_file(path) != data["occupancy"].get("sha256"):
+        _fail(world_dir / "world.json", "occupancy.sha256",
+              f"{path} does not match its checksum (corrupt, edited or from another world)")
+    return data, cfg, grids

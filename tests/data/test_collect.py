@@ -121,3 +121,17 @@ def test_resume_after_sigkill_gives_the_same_files(tiny_world, tmp_path):
     assert not (out / "manifest.json").exists()
     subprocess.run([*args, "--out", str(out)], check=True, capture_output=True)
     assert _files(out) == _files(ref)
+
+
+def test_killing_the_collector_leaves_its_workers_quiet(tiny_world, tmp_path):
+    """SIGKILL of the main process: its render workers exit at once without a traceback."""
+    proc = subprocess.Popen([sys.executable, str(REPO / "scripts" / "collect_rgbd.py"), "--preset", "tiny",
+                             "--world", str(tiny_world), "--n", "960", "--workers", "2", "--seed", "5", "--quiet",
+                             "--out", str(tmp_path / "killed")], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list((tmp_path / "killed" / "shards").glob("*.json"))) < 2:
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    err = proc.stderr.read().decode()  # EOF once every worker holding the pipe has exited
+    assert "Traceback" not in err and "Error" not in err, err

@@ -14,6 +14,7 @@ def _model(env, **kw):
                      seed=0, verbose=0, **kw)
 
 
+@pytest.mark.numerics
 def test_double_dqn_target_uses_the_online_argmax(nav_data):
     cache, paths, cfg = nav_data
     model = _model(CadenceNavEnv(cache, paths, cfg, mode="static"))
@@ -126,6 +127,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
                  str(tmp_path / "r2")]) == 2
 
 
+@pytest.mark.numerics
 def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data):
     from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
 
@@ -224,15 +226,19 @@ def test_large_margin_loss_and_expert_cross_entropy():
     assert th.isclose(expert_cross_entropy(q[:1], both), -th.log(p[0, 0] + p[0, 1]))
 
 
+@pytest.mark.numerics
 def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
-    """TD + margin on demonstrations only: the greedy action is expert more often (the TD part
-    moves with its own targets), the target network ends synced, the RL's learning rate is back."""
+    """TD + margin on demonstrations only: the greedy action becomes expert far more often than
+    any one fixed action is (0.28 on these states), the target network ends synced, the RL's
+    learning rate is back. Ground-truth depth keeps the returns small (no energy term of hundreds
+    of mJ a step), so the margin term is not drowned by the TD term's climb to the value scale;
+    over 400 steps accuracy reaches 0.70-0.73 from 0.22 with ATEN's default and AVX2 kernels."""
     from cadence_bullet.nav.demos import collect_demonstrations
 
     cache, paths, cfg = nav_data
-    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    env = CadenceNavEnv(cache, paths, cfg, mode="ground_truth")
     demos = collect_demonstrations(env, 60)
-    model = _model(env, demo_margin=0.8, target_update_interval=50)
+    model = _model(env, demo_margin=0.8, demo_weight=4.0, target_update_interval=50)
     model.set_demonstrations(demos)
     o = {k: th.as_tensor(v) for k, v in demos.obs.items()}
     expert = th.as_tensor(demos.expert)
@@ -243,12 +249,14 @@ def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
 
     before = accuracy()
     loss = model.pretrain_on_demonstrations(400, learning_rate=1e-3)
-    assert np.isfinite(loss) and accuracy() > before
+    best_fixed = float(expert.float().mean(0).max())
+    assert np.isfinite(loss) and before < 0.3 and accuracy() > best_fixed + 0.2
     assert all(g["lr"] == model.learning_rate for g in model.policy.optimizer.param_groups)
     with th.no_grad():
         assert th.equal(model.q_net(o), model.q_net_target(o))
 
 
+@pytest.mark.numerics
 def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tmp_path):
     from cadence_bullet.nav.demos import collect_demonstrations
 

@@ -112,6 +112,7 @@ def test_baselines_run_on_every_path(nav_data):
     assert all(r["rhos"][1:] == [1.0] * r["steps"] for r in records)  # greedy perceives at full width
 
 
+@pytest.mark.numerics
 @pytest.mark.slow
 @pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
 def test_live_backend_gives_the_cached_observations(nav_data, mode):

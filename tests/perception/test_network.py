@@ -6,6 +6,7 @@ from cadence_bullet.perception.network import SlimmableDepthNet, macs, predict_d
 from cadence_bullet.perception.slim import SlimConv2d, SwitchableBatchNorm2d, active, set_width
 
 RHOS = (1.0, 0.5, 0.25, 0.125)
+pytestmark = pytest.mark.numerics  # exact equalities between slimmed and standalone networks
 
 
 def _rgb(n=2, h=36, w=64, seed=0):

@@ -39,6 +39,7 @@ def test_metrics_definitions():
     assert r["r2"] == pytest.approx(1 - ss_res / ss_tot)
 
 
+@pytest.mark.numerics
 def test_a_step_lowers_every_widths_loss():
     torch.manual_seed(0)
     net = SlimmableDepthNet(16, (1.0, 0.5))
@@ -83,6 +84,7 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
+@pytest.mark.numerics
 def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, tmp_path):
     from cadence_bullet.data.cache import Cache, build_cache
     from cadence_bullet.perception.network import predict_depth
@@ -102,7 +104,10 @@ def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, t
         k, r = cache.locate(int(ix), int(iy), 2)
         cached = cache.array(name)[k][r]
         direct = predict_depth(net, np.asarray(cache.observe(int(ix), int(iy), 2).rgb), rho)
-        assert np.array_equal(cached, np.round(direct * 100).astype(np.uint16))
+        # the cache predicts in batches, this is one image: float sums in another order may round to
+        # the neighbouring centimetre, never further (1 cm: the codec's step)
+        diff = np.abs(cached.astype(np.int32) - np.round(direct * 100).astype(np.int32))
+        assert diff.max() <= 1 and (diff == 0).mean() > 0.99
     again = predict_into_cache(tmp_path / "c", tmp_path / "m", progress=False)
     assert again["chunks_predicted_now"] == 0  # resumable: finished chunks are skipped
     # the cache's own chunks are untouched: a rebuild renders nothing

@@ -1,0 +1,155 @@
+"""Bad input, table-driven: every case exits 2 with exactly one ``error:`` line that names the file
+or flag and the problem, no traceback, and what was already written stays as it was."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cadence_bullet.cli import main
+from cadence_bullet.config import apply_overrides, get_preset
+from cadence_bullet.fsutil import atomic_write_npz, sha256_file
+from cadence_bullet.world.build import generate_world
+
+
+@pytest.fixture(scope="module")
+def stages(tiny_world, tmp_path_factory):
+    """Small real artefacts of every stage: a tiny dataset, a 1-epoch model, a cache, two path sets."""
+    from cadence_bullet.data.cache import build_cache
+    from cadence_bullet.data.collect import collect_rgbd
+    from cadence_bullet.data.paths import make_paths
+    from cadence_bullet.perception.train import train_mde
+
+    root = tmp_path_factory.mktemp("bad")
+    cfg = get_preset("tiny")
+    collect_rgbd(tiny_world, root / "ds", apply_overrides(cfg, {"collect": {"n_samples": 24, "shard_size": 8}}),
+                 seed=3, progress=False)
+    train_mde(root / "ds", root / "model", apply_overrides(cfg.mde, {"epochs": 1}), progress=False,
+              log=lambda *a: None)
+    build_cache(tiny_world, root / "cache", cfg, progress=False)
+    make_paths(tiny_world, root / "paths", cfg, seed=0)
+    generate_world(cfg.world, 17, "tiny", root / "tiny-17")
+    make_paths(root / "tiny-17", root / "paths-17", cfg, seed=0)
+    return {"root": root, "world": tiny_world}
+
+
+def _copy_world(stages, tmp_path) -> Path:
+    dst = tmp_path / "tiny-7"
+    shutil.copytree(stages["world"], dst, ignore=shutil.ignore_patterns("moves"))
+    return dst
+
+
+def _garbage_occupancy(s, tmp):
+    w = _copy_world(s, tmp)
+    (w / "occupancy.npz").write_bytes(b"\x00garbage" * 100)
+    return ["paths", "--preset", "tiny", "--world", w, "--out", tmp / "p"], "occupancy.npz: unreadable"
+
+
+def _occupancy_without_layer(s, tmp):
+    w = _copy_world(s, tmp)
+    with np.load(w / "occupancy.npz") as z:
+        grids = {k: z[k] for k in z.files if k != "occupied"}
+    atomic_write_npz(w / "occupancy.npz", grids)
+    return ["paths", "--preset", "tiny", "--world", w, "--out", tmp / "p"], "layer 'occupied' is missing"
+
+
+def _occupancy_of_another_size(s, tmp):
+    w = _copy_world(s, tmp)
+    with np.load(w / "occupancy.npz") as z:
+        grids = {k: (z[k][:10, :10] if z[k].ndim == 2 else z[k]) for k in z.files}
+    atomic_write_npz(w / "occupancy.npz", grids)
+    return ["paths", "--preset", "tiny", "--world", w, "--out", s["root"] / "paths"], "expected (24, 24)"
+
+
+def _negative_seed(s, tmp):
+    return ["paths", "--preset", "tiny", "--world", s["world"], "--seed", "-1", "--out", tmp / "p"], \
+        "argument --seed: expected an integer >= 0"
+
+
+def _yaml(tmp, text):
+    (tmp / "over.yaml").write_text(text)
+    return tmp / "over.yaml"
+
+
+def _infinite_goal_radius(s, tmp):
+    return ["paths", "--preset", "tiny", "--config", _yaml(tmp, "paths: {goal_radius_m: .inf}\n"), "--world",
+            s["world"], "--out", tmp / "p"], "paths.goal_radius_m: expected a finite number"
+
+
+def _infinite_max_range(s, tmp):
+    return ["collect", "--preset", "tiny", "--config", _yaml(tmp, "camera: {max_range_m: .inf}\n"), "--world",
+            s["world"], "--n", "4", "--out", tmp / "d", "--quiet"], "camera.max_range_m: expected a finite number"
+
+
+def _copy_dataset(s, tmp) -> Path:
+    dst = tmp / "ds"
+    shutil.copytree(s["root"] / "ds", dst)
+    return dst
+
+
+def _overwritten_shard(s, tmp):
+    ds = _copy_dataset(s, tmp)
+    f = sorted((ds / "shards").glob("*.rgb.npy"))[1]
+    data = bytearray(f.read_bytes())
+    data[-500:-400] = bytes(100)
+    f.write_bytes(bytes(data))
+    return ["mde", "train", "--preset", "tiny", "--dataset", ds, "--out", tmp / "m", "--quiet"], \
+        f"{f.name}: does not match its checksum"
+
+
+def _truncated_shard(s, tmp):
+    ds = _copy_dataset(s, tmp)
+    f = sorted((ds / "shards").glob("*.depth.npy"))[0]
+    f.write_bytes(f.read_bytes()[:-1000])
+    return ["mde", "train", "--preset", "tiny", "--dataset", ds, "--out", tmp / "m", "--quiet"], \
+        f"{f.name}: does not match its checksum"
+
+
+def _truncated_weights(s, tmp):
+    m = tmp / "model"
+    shutil.copytree(s["root"] / "model", m)
+    w = m / "best.safetensors"
+    w.write_bytes(w.read_bytes()[: w.stat().st_size // 2])
+    return ["mde", "eval", "--model", m, "--dataset", s["root"] / "ds"], "best.safetensors: unreadable"
+
+
+def _rho_divided_by_zero(s, tmp):
+    return ["train", "--preset", "tiny", "--world", s["world"], "--cache", s["root"] / "cache", "--paths",
+            s["root"] / "paths", "--rhos", "1,1/0", "--out", tmp / "run", "--quiet"], \
+        "argument --rhos: expected comma-separated numbers"
+
+
+def _paths_of_another_world(s, tmp):
+    return ["train", "--preset", "tiny", "--world", s["world"], "--cache", s["root"] / "cache", "--paths",
+            s["root"] / "paths-17", "--mode", "ground_truth", "--out", tmp / "run", "--quiet"], \
+        "planned on another world (preset tiny, seed 17)"
+
+
+def _missing_paths(s, tmp):
+    return ["train", "--preset", "tiny", "--world", s["world"], "--cache", s["root"] / "cache", "--paths",
+            tmp / "MISSING", "--mode", "ground_truth", "--out", tmp / "run", "--quiet"], \
+        "MISSING/manifest.json: missing"
+
+
+CASES = [_garbage_occupancy, _occupancy_without_layer, _occupancy_of_another_size, _negative_seed,
+         _infinite_goal_radius, _infinite_max_range, _overwritten_shard, _truncated_shard, _truncated_weights,
+         _rho_divided_by_zero, _paths_of_another_world, _missing_paths]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.__name__.lstrip("_") for c in CASES])
+def test_bad_input_gets_one_error_line(stages, tmp_path, capsys, case):
+    argv, expected = case(stages, tmp_path)
+    before = {f: sha256_file(f) for f in sorted(stages["root"].rglob("*")) if f.is_file()}
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse's own exit for a flag it cannot parse
+        rc = e.code
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "error:" in ln]
+    assert rc == 2 and "Traceback" not in err, err
+    assert len(lines) == 1 and expected in lines[0], err
+    after = {f: sha256_file(f) for f in sorted(stages["root"].rglob("*")) if f.is_file()}
+    assert after == before  # nothing already written was touched, the path set the bad grid aimed at included

@@ -1,0 +1,45 @@
+"""Every third-party module the package imports is declared in setup.cfg, so a fresh install runs
+every path a user can take (SB3's progress bar, for one, needs rich, which nothing else pulls in)."""
+
+import ast
+import configparser
+import re
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+# import name -> distribution name, where they differ
+DISTRIBUTION = {"cv2": "opencv-python-headless", "yaml": "pyyaml", "pynvml": "nvidia-ml-py",
+                "stable_baselines3": "stable-baselines3"}
+# optional on one kind of machine only, imported inside try/except ImportError
+OPTIONAL = {"jtop"}  # jetson-stats: exists on Jetson boards only
+
+
+def _declared() -> set[str]:
+    cfg = configparser.ConfigParser()
+    cfg.read(REPO / "setup.cfg")
+    reqs = [r.strip() for r in cfg["options"]["install_requires"].splitlines()]
+    return {re.split(r"[<>=!~ \[]", r)[0].lower() for r in reqs if r and not r.startswith("#")}
+
+
+def _imported() -> set[str]:
+    names = set()
+    for f in (REPO / "cadence_bullet").rglob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.Import):
+                names |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names.add(node.module.split(".")[0])
+    return names - set(sys.stdlib_module_names) - {"cadence_bullet"} - OPTIONAL
+
+
+def test_every_imported_package_is_declared():
+    declared = _declared()
+    missing = {m for m in _imported() if DISTRIBUTION.get(m, m).lower().replace("_", "-") not in declared}
+    assert not missing, f"imported but not in setup.cfg install_requires: {sorted(missing)}"
+
+
+def test_training_progress_bar_can_be_shown():
+    from stable_baselines3.common.callbacks import ProgressBarCallback
+
+    ProgressBarCallback()  # raises ImportError without tqdm and rich
