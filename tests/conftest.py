@@ -35,3 +35,13 @@ def tiny_world_fine(tmp_path_factory, tiny_cfg) -> Path:
     out = tmp_path_factory.mktemp("worlds") / "tiny-7-fine"
     generate_world(apply_overrides(tiny_cfg.world, {"grid_res_m": 1.0}), 7, "tiny", out)
     return out
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread_per_worker():
+    """pytest -n 2 runs two workers on two cores: one torch thread each. More threads oversubscribe
+    the cores and slow torch-heavy tests several times over (a CLI call inside a test may set its
+    own count); no result depends on the count."""
+    import torch
+
+    torch.set_num_threads(1)

@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,mde,env} [--json]"""
+"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env} [--json]"""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, help_ in (("world", "generate and load the quick and paper worlds"),
                         ("render", "RGB+depth views per second vs a naive one-body-per-object scene"),
                         ("cache", "observation cache build, lookups, A* paths, sizes"),
+                        ("moves", "live/cache move agreement on quick worlds of three seeds"),
                         ("mde", "depth-network latency per width, slimming overhead, training rate"),
                         ("env", "cached navigation env steps/s and double-DQN training steps/s")):
         s = sub.add_parser(name, help=help_)
@@ -25,6 +26,8 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.render import run
     elif args.what == "cache":
         from cadence_bullet.bench.cache import run
+    elif args.what == "moves":
+        from cadence_bullet.bench.moves import run
     elif args.what == "mde":
         from cadence_bullet.bench.mde import run
     else:

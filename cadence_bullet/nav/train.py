@@ -62,9 +62,14 @@ def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: V
 def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
                  static_rho: float = 1.0, seed: int = 0, progress: bool = False) -> dict:
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     d = cfg.dqn
-    config = {"mode": mode, "static_rho": static_rho, "seed": seed, "cache": str(cache_dir), "paths": str(paths_dir),
+    # the envs check the inputs (cache, paths, one world) before anything is written to the run folder
+    env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
+    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {"mode": mode, "static_rho": static_rho, "seed": seed, "cache": str(Path(cache_dir).resolve()),
+              "paths": str(Path(paths_dir).resolve()), "world_json_sha256": env.backend.world_sha256,
+              "moves": env.backend.moves_key,
               "nav": dataclasses.asdict(cfg.nav), "dqn": dataclasses.asdict(d), "energy": cfg.energy.profile}
     if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured
         config["pretrain"] = json.loads((out / "config.json").read_text()).get("pretrain")
@@ -72,8 +77,6 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").is_file() else {}
     if config.get("pretrain"):
         timing.setdefault("pretrain_s", config["pretrain"]["seconds"])
-    env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
-    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
     schedule = CurriculumSampler([len(b) for b in env.by_level], d.burn_in_episodes, d.level_up_episodes,
                                  success_threshold=d.level_up_success or None, success_window=d.level_up_window,
                                  seed=seed)

@@ -95,3 +95,21 @@ def world_motion(world_dir: str | Path, drone: DroneConfig, scene=None) -> tuple
             raise WorldSpecError(f"{world_dir}: drone.move_magnitudes_m {m:g} is not a multiple of the grid's "
                                  f"{wcfg.grid_res_m:g} m")
     return GridMotion(grids["occupied"], wcfg.grid_res_m, drone.move_magnitudes_m, step_free=table), key
+
+
+def move_agreement(drone, grid: GridMotion, n_moves: int, seed: int) -> tuple[float, list[tuple[int, int, int, int]]]:
+    """Fly ``n_moves`` random moves (random free cell, heading and move action) with the live drone
+    and on the grid motion; the share that end in the same cell for the same reason, and the
+    (ix, iy, heading, action) of those that do not."""
+    free = np.argwhere(~grid.occupied)
+    rng = np.random.default_rng(seed)
+    bad = []
+    for _ in range(n_moves):
+        ix, iy = (int(v) for v in free[rng.integers(len(free))])
+        h, a = int(rng.integers(4)), int(rng.integers(2, len(grid.actions)))
+        drone.place(ix, iy, h)
+        r = drone.step(a)
+        gx, gy, gh, _, stopped = grid.step(ix, iy, h, a)
+        if (r.ix, r.iy, r.heading, r.stopped_by) != (gx, gy, gh, stopped):
+            bad.append((ix, iy, h, a))
+    return 1.0 - len(bad) / n_moves, bad

@@ -11,7 +11,7 @@ from cadence_bullet.config import get_preset
 from cadence_bullet.data.paths import level_of
 from cadence_bullet.data.planning import Planner
 from cadence_bullet.sim.drone import KinematicDrone
-from cadence_bullet.sim.moves import world_motion
+from cadence_bullet.sim.moves import move_agreement, world_motion
 from cadence_bullet.sim.scene import load_world
 from cadence_bullet.world.build import generate_world
 from cadence_bullet.world.motion import GridMotion
@@ -92,24 +92,9 @@ def live(tiny_world):
     p.disconnect(scene.client)
 
 
-def _disagreements(drone: KinematicDrone, grid: GridMotion, n_moves: int, seed: int) -> list:
-    free = np.argwhere(~grid.occupied)
-    rng = np.random.default_rng(seed)
-    bad = []
-    for _ in range(n_moves):
-        ix, iy = (int(v) for v in free[rng.integers(len(free))])
-        h, a = int(rng.integers(4)), int(rng.integers(2, len(grid.actions)))
-        drone.place(ix, iy, h)
-        r = drone.step(a)
-        gx, gy, gh, _, stopped = grid.step(ix, iy, h, a)
-        if (r.ix, r.iy, r.heading, r.stopped_by) != (gx, gy, gh, stopped):
-            bad.append((ix, iy, h, a))
-    return bad
-
-
 def test_live_and_grid_moves_stop_in_the_same_cell(live):
     _, drone, grid = live
-    assert _disagreements(drone, grid, 1000, seed=0) == []
+    assert move_agreement(drone, grid, 1000, seed=0)[1] == []
 
 
 @pytest.mark.parametrize("world_seed", [11, 12, 13])  # seeds no other test uses
@@ -121,7 +106,7 @@ def test_live_and_cache_agree_on_every_move_of_other_worlds(tmp_path, world_seed
     generate_world(cfg.world, world_seed, "tiny", tmp_path / "w")
     scene = load_world(tmp_path / "w")
     grid, _ = world_motion(tmp_path / "w", cfg.drone)
-    assert _disagreements(KinematicDrone(scene, cfg.drone), grid, 2000, seed=world_seed) == []
+    assert move_agreement(KinematicDrone(scene, cfg.drone), grid, 2000, seed=world_seed)[1] == []
     p.disconnect(scene.client)
 
 
