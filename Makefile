@@ -62,6 +62,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench world
 	$(PY) -m cadence_bullet.bench render
 	$(PY) -m cadence_bullet.bench cache
+	$(PY) -m cadence_bullet.bench moves
 	$(PY) -m cadence_bullet.bench mde
 	$(PY) -m cadence_bullet.bench env
 

@@ -328,6 +328,8 @@ def cmd_report(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
+    import numpy as np
+
     from cadence_bullet.config import load_config
     from cadence_bullet.fsutil import atomic_write_json
     from cadence_bullet.nav.dqn import DoubleDQN
@@ -346,6 +348,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     model = DoubleDQN.load(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"))
     summary, records = evaluate_policy(model, env, args.split, args.n_paths)
     summary["backend"] = args.backend
+    if args.backend == "live":  # the same paths on the cache: a policy should not tell the two apart
+        cached = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"])
+        _, on_cache = evaluate_policy(model, cached, args.split, args.n_paths)
+        same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]
+        summary["same_actions_as_cache"] = float(np.mean(same))
+        summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
     suffix = "" if args.backend == "cache" else f"_{args.backend}"
     atomic_write_json(run / f"eval_{args.split}{suffix}.json", {"summary": summary, "paths": records})
     print(json.dumps(summary, indent=1))

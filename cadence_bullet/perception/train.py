@@ -125,7 +125,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     h, w = train_ds.manifest["image"]["height_px"], train_ds.manifest["image"]["width_px"]
     config = {"network": {"alpha": cfg.alpha, "rhos": sorted(cfg.rhos, reverse=True), "max_depth": cfg.max_depth_m},
               "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
-              "dataset": {"dir": str(dataset), "n_train": len(train_ds), "n_val": len(val_ds)}}
+              "dataset": {"dir": str(Path(dataset).resolve()), "n_train": len(train_ds), "n_val": len(val_ds)}}
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "config.json"
     if cfg_path.is_file():

@@ -1,5 +1,6 @@
 import json
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,3 +72,15 @@ def test_workers_and_resume_give_identical_files(tiny_cache, tiny_world, tiny_cf
     count = json.loads((tiny_cache / "manifest.json").read_text())["chunks"][2]["count"]
     assert summary["rendered"] == count
     assert strip(_files(copy)) == strip(_files(tiny_cache))
+
+
+def test_a_cache_built_with_a_relative_world_works_from_any_directory(tiny_world, tiny_cfg, tmp_path, monkeypatch):
+    from cadence_bullet.nav.backends import CacheBackend
+
+    shutil.copytree(tiny_world, tmp_path / "a" / "tiny-7")
+    monkeypatch.chdir(tmp_path / "a")
+    build_cache(Path("tiny-7"), Path("cache"), tiny_cfg, progress=False)
+    monkeypatch.chdir(tmp_path)
+    world = Path(Cache(tmp_path / "a" / "cache").manifest["world_dir"])
+    assert world.is_absolute() and world == (tmp_path / "a" / "tiny-7").resolve()
+    assert CacheBackend(tmp_path / "a" / "cache", tiny_cfg, ground_truth=True).motion.n == 24

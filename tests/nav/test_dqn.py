@@ -113,6 +113,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     live = json.loads((tmp_path / "run" / "eval_val_live.json").read_text())
     assert live["summary"]["backend"] == "live" and live["summary"]["paths"] == 4
     assert [r["actions"] for r in live["paths"]] == [r["actions"] for r in on_cache["paths"]]
+    assert live["summary"]["same_actions_as_cache"] == 1.0
     assert main(["evaluate", "--preset", "tiny", "--run", str(tmp_path / "nothing")]) == 2
 
     # the paper's figures and table from the run (one adaptive run here)
