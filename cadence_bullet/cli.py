@@ -27,6 +27,11 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=_seed, default=None, help="seed (default: the preset's)")
 
 
+def _add_run_preset_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", default=None, help="only for runs that predate stored presets: the one they used")
+    p.add_argument("--config", type=Path, default=None, help="YAML overrides of --preset")
+
+
 def _config(args: argparse.Namespace):
     from cadence_bullet.config import load_config
 
@@ -241,7 +246,9 @@ def cmd_mde_eval(args: argparse.Namespace) -> int:
     net = load_model(args.model)
     ds = RGBDDataset(args.dataset or json.loads((Path(args.model) / "config.json").read_text())["dataset"]["dir"],
                      "test")
-    holdout = lambda pose: (pose[:, 0] < 0) & (pose[:, 1] >= 0)  # noqa: E731 (the top-left quadrant)
+    from cadence_bullet.world.grid import in_holdout
+
+    holdout = lambda pose: in_holdout(pose[:, 0], pose[:, 1])  # noqa: E731 (pose: (N, 5) x, y, z, yaw, pitch)
     metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
                "dataset": str(ds.folder), "n_test": len(ds)}
     atomic_write_json(Path(args.model) / "metrics.json", metrics)
@@ -295,14 +302,28 @@ def cmd_train(args: argparse.Namespace) -> int:
     from cadence_bullet.nav.train import train_policy
 
     torch.set_num_threads(args.threads)
-    cfg, seed = _config(args)
-    if args.rhos is not None:
-        cfg = apply_overrides(cfg, {"nav": {"rhos": list(args.rhos), "initial_rho": max(args.rhos)}})
-    if args.timesteps is not None:
-        cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
-    cache, paths = _nav_inputs(args)
-    r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
-                     progress=not args.quiet)
+    if args.resume is not None:  # everything from the run folder; only the step budget may change
+        from cadence_bullet.nav.run import load_run
+
+        cfg, record = load_run(args.resume)
+        if args.timesteps is not None:
+            cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
+        args.out = args.resume
+        r = train_policy(record["cache"], record["paths"], args.resume, cfg, record["mode"],
+                         static_rho=record["static_rho"], seed=record["seed"], progress=not args.quiet)
+    else:
+        if args.world is None or args.out is None:
+            from cadence_bullet.errors import ConfigError
+
+            raise ConfigError("train needs --world and --out (or --resume RUN)")
+        cfg, seed = _config(args)
+        if args.rhos is not None:
+            cfg = apply_overrides(cfg, {"nav": {"rhos": list(args.rhos), "initial_rho": max(args.rhos)}})
+        if args.timesteps is not None:
+            cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
+        cache, paths = _nav_inputs(args)
+        r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
+                         progress=not args.quiet)
     t = r["test"]
     print(f"{args.out}: {r['timesteps']} steps, best validation success {r['best_val_success']:.3f}; test success "
           f"{t['success_rate']:.3f}, mean energy {t['mean_energy_mJ']:.1f} mJ, mean steps {t['mean_steps']:.1f}")
@@ -312,8 +333,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from cadence_bullet.nav.report import nav_report
 
-    cfg, _ = _config(args)
-    report = nav_report(args.runs, args.out, cfg)
+    report = nav_report(args.runs, args.out, _fallback_preset(args))
     for name, r in report["runs"].items():
         t = r["test"]
         share = r.get("energy_vs_largest_static")
@@ -325,32 +345,31 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fallback_preset(args: argparse.Namespace):
+    """The --preset/--config given, for run folders that do not store their own (schema 1)."""
+    from cadence_bullet.config import load_config
+
+    return load_config(args.preset, args.config) if args.preset is not None else None
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
     import numpy as np
 
-    from cadence_bullet.config import load_config
     from cadence_bullet.fsutil import atomic_write_json
     from cadence_bullet.nav.dqn import DoubleDQN
-    from cadence_bullet.nav.env import CadenceNavEnv
     from cadence_bullet.nav.evaluate import evaluate_policy
+    from cadence_bullet.nav.run import load_run, run_env
 
     run = Path(args.run)
-    try:
-        c = json.loads((run / "config.json").read_text())
-    except FileNotFoundError:
-        from cadence_bullet.errors import DatasetError
-
-        raise DatasetError(f"{run / 'config.json'}: missing (not a training run folder)") from None
-    cfg = load_config(args.preset, args.config)
-    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"], backend=args.backend)
+    cfg, record = load_run(run, _fallback_preset(args))
+    env = run_env(record, cfg, backend=args.backend)
     model = DoubleDQN.load(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"))
     summary, records = evaluate_policy(model, env, args.split, args.n_paths)
     summary["backend"] = args.backend
     if args.backend == "live":  # the same paths on the cache: a policy should not tell the two apart
-        cached = CadenceNavEnv(c["cache"], c["paths"], cfg, mode=c["mode"], static_rho=c["static_rho"])
-        _, on_cache = evaluate_policy(model, cached, args.split, args.n_paths)
+        _, on_cache = evaluate_policy(model, run_env(record, cfg), args.split, args.n_paths)
         same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]
         summary["same_actions_as_cache"] = float(np.mean(same))
         summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
@@ -461,26 +480,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
     _add_config_args(tr)
-    tr.add_argument("--world", type=Path, required=True, help="world folder (its cache and paths are found)")
+    tr.add_argument("--world", type=Path, default=None, help="world folder (its cache and paths are found)")
     tr.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
     tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
     tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
     tr.add_argument("--rhos", type=_floats, default=None, help="adaptive widths, e.g. 1,0.5,0.25,0.125,0")
     tr.add_argument("--static-rho", type=_finite, default=1.0, help="width of the static pipeline")
     tr.add_argument("--timesteps", type=_count, default=None)
-    tr.add_argument("--out", type=Path, required=True)
+    tr.add_argument("--out", type=Path, default=None, help="run folder")
+    tr.add_argument("--resume", type=Path, default=None,
+                    help="continue this run folder with its own preset and inputs (other flags but --timesteps unused)")
     tr.add_argument("--threads", type=_count, default=2)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_train)
 
     rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
-    _add_config_args(rp)
+    _add_run_preset_args(rp)
     rp.add_argument("--runs", type=Path, nargs="+", required=True, help="run folders (train_dqn.py --out)")
     rp.add_argument("--out", type=Path, required=True)
     rp.set_defaults(func=cmd_report)
 
     ev2 = sub.add_parser("evaluate", help="evaluate a trained policy on every path of a split")
-    _add_config_args(ev2)
+    _add_run_preset_args(ev2)
     ev2.add_argument("--run", type=Path, required=True)
     ev2.add_argument("--split", choices=("val", "test"), default="test")
     ev2.add_argument("--backend", choices=("cache", "live"), default="cache",

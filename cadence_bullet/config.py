@@ -548,3 +548,12 @@ def load_config(preset: str = "quick", config_file: str | Path | None = None,
     if overrides:
         cfg = apply_overrides(cfg, overrides)
     return cfg
+
+
+def preset_from_dict(data: Mapping[str, Any]) -> Preset:
+    """Rebuild a :class:`Preset` from ``Preset.to_dict()`` output (as a run folder stores it).
+
+    Raises:
+        ConfigError: a key this version does not know, or a value of the wrong type.
+    """
+    return apply_overrides(Preset(), dict(data))

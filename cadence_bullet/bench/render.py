@@ -20,6 +20,7 @@ from cadence_bullet.sim.range_sensor import RangeSensor
 from cadence_bullet.sim.scene import connect, load_world
 from cadence_bullet.world.build import generate_world
 from cadence_bullet.world.geometry import object_geometry
+from cadence_bullet.world.grid import Grid
 from cadence_bullet.world.textures import draw_texture
 
 RESOLUTIONS = ((256, 144), (128, 72))
@@ -30,9 +31,9 @@ def free_poses(grids: dict, size_m: float, n: int, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     free = np.argwhere(~grids["occupied"])
     cells = free[rng.integers(len(free), size=n)]
-    res = size_m / grids["occupied"].shape[0]
-    xy = -size_m / 2 + (cells + 0.5) * res
-    return np.column_stack([xy, np.full(n, 4.0), 90.0 * rng.integers(4, size=n)])
+    grid = Grid(size_m, size_m / grids["occupied"].shape[0], float(grids["flight_alt_m"].ravel()[0]))
+    x, y = grid.centre(cells[:, 0], cells[:, 1])
+    return np.column_stack([x, y, np.full(n, grid.alt_m), 90.0 * rng.integers(4, size=n)])
 
 
 def naive_scene(world: dict) -> int:

@@ -36,6 +36,7 @@ from cadence_bullet.data.shards import (
 )
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
+from cadence_bullet.world.grid import Grid, cm_to_depth, depth_to_cm
 from cadence_bullet.world.motion import HEADINGS_DEG
 
 SCHEMA_VERSION = 1
@@ -80,26 +81,29 @@ def _init_worker(world_dir: str, camera_cfg: dict, size_m: float, res_m: float, 
 
     cam = CameraConfig(**camera_cfg)
     scene = load_world(world_dir, client=connect(egl=cam.renderer == "egl"), collision=False)
-    _worker.update(camera=Camera(scene.client, cam), size_m=size_m, res_m=res_m, alt_m=alt_m)
+    _worker.update(camera=Camera(scene.client, cam), grid=Grid(size_m, res_m, alt_m))
 
 
-def render_views(camera, views: np.ndarray, size_m: float, res_m: float, alt_m: float):
-    """RGB (N, H, W, 3) uint8 and depth (N, H, W) uint16 cm at cell centres and headings."""
+def render_views(camera, views: np.ndarray, grid: Grid):
+    """RGB (N, H, W, 3) uint8 and depth (N, H, W) uint16 cm at cell centres and headings.
+
+    Args:
+        views: (N, 3) int rows of (ix, iy, heading index).
+    """
     h, w = camera.cfg.height_px, camera.cfg.width_px
     rgb = np.empty((len(views), h, w, 3), np.uint8)
     depth = np.empty((len(views), h, w), np.uint16)
     for j, (ix, iy, hd) in enumerate(views):
-        x = -size_m / 2 + (ix + 0.5) * res_m
-        y = -size_m / 2 + (iy + 0.5) * res_m
-        rgb[j], d = camera.render(x, y, alt_m, HEADINGS_DEG[hd])
-        depth[j] = np.round(d * 100.0).astype(np.uint16)
+        x, y = grid.centre(ix, iy)
+        rgb[j], d = camera.render(x, y, grid.alt_m, HEADINGS_DEG[hd])
+        depth[j] = depth_to_cm(d)
     return rgb, depth
 
 
 def _render_chunk(job: tuple[int, str, np.ndarray]) -> int:
     k, chunk_dir, views = job
     w = _worker
-    rgb, depth = render_views(w["camera"], views, w["size_m"], w["res_m"], w["alt_m"])
+    rgb, depth = render_views(w["camera"], views, w["grid"])
     write_shard(Path(chunk_dir), chunk_name(k), {"rgb": rgb, "depth": depth}, len(views))
     return len(views)
 
@@ -165,7 +169,7 @@ class Observation:
     @property
     def depth_m(self) -> np.ndarray:
         """(H, W) float32 metres."""
-        return self.depth_cm.astype(np.float32) / 100.0
+        return cm_to_depth(self.depth_cm)
 
 
 class Cache:

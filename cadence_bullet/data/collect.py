@@ -34,7 +34,7 @@ from cadence_bullet.data.shards import (
 )
 from cadence_bullet.errors import PoseError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
-from cadence_bullet.world.occupancy import QUADRANTS, quadrant_of
+from cadence_bullet.world.grid import depth_to_cm, in_holdout
 
 SCHEMA_VERSION = 1
 SPLITS = ("train", "val", "test")
@@ -76,7 +76,7 @@ def assign_splits(poses_xy: np.ndarray, cfg: CollectConfig, seed: int) -> np.nda
         split[perm[n_train:n_train + n_val]] = 1
         split[perm[n_train + n_val:]] = 2
     else:
-        hold = quadrant_of(poses_xy[:, 0], poses_xy[:, 1]) == QUADRANTS.index("NW")
+        hold = in_holdout(poses_xy[:, 0], poses_xy[:, 1])
         split[~hold] = 0
         idx = np.flatnonzero(hold)
         split[idx[0::2]] = 1
@@ -106,7 +106,7 @@ def _render_shard(job: tuple[int, str, np.ndarray]) -> int:
     depth = np.empty((len(poses), h, w), np.uint16)
     for j, (x, y, z, yaw, pitch) in enumerate(poses):
         rgb[j], d = cam.render(x, y, z, yaw, pitch)
-        depth[j] = np.round(d * 100.0).astype(np.uint16)
+        depth[j] = depth_to_cm(d)
     write_shard(Path(shard_dir), shard_name(k), {"rgb": rgb, "depth": depth, "pose": poses.astype(np.float32)},
                 len(poses))
     return len(poses)

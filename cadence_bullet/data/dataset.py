@@ -11,6 +11,7 @@ from torch.utils.data import Dataset
 from cadence_bullet.data.collect import SPLITS
 from cadence_bullet.data.shards import read_manifest, verify_manifest_shards
 from cadence_bullet.errors import DatasetError
+from cadence_bullet.world.grid import cm_to_depth
 
 
 class RGBDDataset(Dataset):
@@ -58,7 +59,7 @@ class RGBDDataset(Dataset):
         j = i - int(self._starts[k])
         return {
             "rgb": torch.from_numpy(np.ascontiguousarray(s["rgb"][j]).transpose(2, 0, 1).copy()),
-            "depth": torch.from_numpy(s["depth"][j].astype(np.float32) / 100.0)[None],
+            "depth": torch.from_numpy(cm_to_depth(s["depth"][j]))[None],
             "pose": torch.from_numpy(np.asarray(s["pose"][j], np.float32).copy()),
             "index": i,
         }

@@ -9,6 +9,7 @@ import cv2
 import numpy as np
 
 from cadence_bullet.fsutil import atomic_write_bytes
+from cadence_bullet.world.grid import cm_to_depth
 
 
 def colourise_depth(depth_m: np.ndarray, max_m: float = 255.0) -> np.ndarray:
@@ -28,7 +29,7 @@ def write_preview(folder: Path, n: int = 8, cols: int = 4) -> Path:
         s = m["shards"][i // m["shards"][0]["count"]] if m["shards"][0]["count"] else m["shards"][0]
         j = i - s["start"]
         rgb = np.load(folder / s["files"]["rgb"], mmap_mode="r")[j]
-        depth = np.load(folder / s["files"]["depth"], mmap_mode="r")[j].astype(np.float32) / 100.0
+        depth = cm_to_depth(np.load(folder / s["files"]["depth"], mmap_mode="r")[j])
         tile = np.vstack([rgb, colourise_depth(depth, m["depth"]["max_m"])])
         scale = max(1, 256 // tile.shape[1])
         tiles.append(cv2.resize(tile, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST))

@@ -28,6 +28,7 @@ from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.perception.predict import pred_array, predict_views
+from cadence_bullet.world.grid import Grid, depth_to_cm
 from cadence_bullet.world.motion import HEADINGS_DEG
 
 
@@ -43,8 +44,9 @@ class CacheBackend:
         from cadence_bullet.sim.moves import world_motion
 
         self.cache = Cache(cache_dir)
-        grid = self.cache.manifest["grid"]
-        self.res, self.size_m, self.n = grid["grid_res_m"], grid["size_m"], grid["cells"]
+        g = self.cache.manifest["grid"]
+        self.grid = Grid(g["size_m"], g["grid_res_m"], g["flight_alt_m"])
+        self.res, self.size_m, self.n = self.grid.res_m, self.grid.size_m, self.grid.n
         self.world_dir = Path(self.cache.manifest["world_dir"])
         if not (self.world_dir / "world.json").is_file():
             raise DatasetError(f"{Path(cache_dir) / 'manifest.json'}: its world {self.world_dir} is not there "
@@ -98,8 +100,8 @@ class LiveBackend:
 
         self.world_dir = Path(world_dir)
         self.scene = load_world(self.world_dir, client=connect(egl=cfg.camera.renderer == "egl"))
-        wcfg = self.scene.cfg
-        self.res, self.size_m, self.n = wcfg.grid_res_m, wcfg.size_m, wcfg.grid_cells
+        self.grid = self.scene.grid
+        self.res, self.size_m, self.n = self.grid.res_m, self.grid.size_m, self.grid.n
         self.occupied = self.scene.grids["occupied"]
         self.world_sha256 = world_checksum(self.world_dir)
         # the same table the cache flies on, for planners and baselines; the drone below flies live
@@ -128,8 +130,8 @@ class LiveBackend:
         """(rgb (H, W, 3) uint8, depth (H, W) uint16 cm), rendered once per view."""
         if self._view is None or self._view[0] != (ix, iy, heading):
             x, y = self.drone.cell_centre(ix, iy)
-            rgb, d = self.camera.render(x, y, self.scene.cfg.flight_alt_m, HEADINGS_DEG[heading])
-            self._view = ((ix, iy, heading), rgb, np.round(d * 100.0).astype(np.uint16))
+            rgb, d = self.camera.render(x, y, self.grid.alt_m, HEADINGS_DEG[heading])
+            self._view = ((ix, iy, heading), rgb, depth_to_cm(d))
         return self._view[1], self._view[2]
 
     def depth_cm(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:

@@ -46,6 +46,7 @@ from cadence_bullet.data.paths import load_path_sets
 from cadence_bullet.energy.profile import load_profile
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.world.grid import cm_to_depth
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
 
 MODES = ("adaptive", "static", "ground_truth")
@@ -60,7 +61,7 @@ def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndar
     n, h, w = cm.shape
     if (h, w) != (height_px, width_px):
         cm = cm.reshape(n, height_px, h // height_px, width_px, w // width_px).mean(axis=(2, 4))
-    return np.clip(cm / 100.0, 1.0, 255.0).astype(np.uint8)
+    return np.clip(cm_to_depth(cm), 1.0, 255.0).astype(np.uint8)
 
 
 def _unit(v: float) -> float:
@@ -108,11 +109,13 @@ class CadenceNavEnv(gym.Env):
             self.backend = LiveBackend(world_dir, cfg, gt, model_dir)
         else:
             raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
-        self.res, self.size_m, self.n = self.backend.res, self.backend.size_m, self.backend.n
+        self.grid = self.backend.grid
+        self.res, self.size_m, self.n = self.grid.res_m, self.grid.size_m, self.grid.n
         self.motion = self.backend.motion
         self.n_motion = len(self.motion.actions)
         paths_manifest, self.paths = load_path_sets(paths_dir)
-        req = paths_manifest["request"]
+        self.paths_dir = Path(paths_dir)
+        self.paths_request = req = paths_manifest["request"]
         if req["world_json_sha256"] != self.backend.world_sha256:
             w = req.get("world", {})
             raise DatasetError(f"{paths_dir}: planned on another world (preset {w.get('preset', '?')}, seed "
@@ -223,8 +226,7 @@ class CadenceNavEnv(gym.Env):
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
         """World (x, y) metres of a cell centre."""
-        x0 = -self.size_m / 2
-        return x0 + (ix + 0.5) * self.res, x0 + (iy + 0.5) * self.res
+        return self.grid.centre(ix, iy)
 
     def _info(self, rho, energy, latency, acquired, avoided, reason=None) -> dict:
         s = self._state

@@ -45,7 +45,8 @@ def _baselines(run: dict, cfg: Preset) -> dict:
     from cadence_bullet.nav.evaluate import GreedyPolicy, RandomPolicy, evaluate_policy
 
     c = run["config"]
-    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static", static_rho=1.0)
+    model = (c.get("inputs") or {}).get("predictions")
+    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static", static_rho=1.0, model=model)
     out = {}
     for name, policy in (("random", RandomPolicy(env, seed=0)), ("greedy", GreedyPolicy(env))):
         out[name] = evaluate_policy(policy, env, "test")[0]
@@ -172,13 +173,17 @@ def _table(runs: list[dict], base: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset) -> dict:
+def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None = None) -> dict:
     """Write the figures, report.json and report.md for ``run_dirs`` into ``out``; returns the
     report (per run: label, test summary, best validation; baselines; the adaptive policy's
-    energy as a share of the largest static pipeline's)."""
+    energy as a share of the largest static pipeline's). The baselines run under the first run's
+    own preset; ``cfg`` is only for runs that predate stored presets."""
+    from cadence_bullet.nav.run import load_run
+
     runs = [_load_run(Path(d)) for d in run_dirs]
     if not runs:
         raise DatasetError("no run folders given")
+    cfg, _ = load_run(run_dirs[0], cfg)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     base = _baselines(runs[0], cfg)

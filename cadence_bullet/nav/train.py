@@ -18,7 +18,6 @@ summed over resumes, test); ``tb/`` (rollout/, train/, eval/, curriculum/).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
 from pathlib import Path
@@ -34,6 +33,7 @@ from cadence_bullet.nav.demos import collect_demonstrations, label_policy_states
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import evaluate_policy
+from cadence_bullet.nav.run import run_record
 
 
 class _Checkpoint(BaseCallback):
@@ -67,10 +67,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
     out.mkdir(parents=True, exist_ok=True)
-    config = {"mode": mode, "static_rho": static_rho, "seed": seed, "cache": str(Path(cache_dir).resolve()),
-              "paths": str(Path(paths_dir).resolve()), "world_json_sha256": env.backend.world_sha256,
-              "moves": env.backend.moves_key,
-              "nav": dataclasses.asdict(cfg.nav), "dqn": dataclasses.asdict(d), "energy": cfg.energy.profile}
+    config = run_record(cfg, mode, static_rho, seed, env)
     if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured
         config["pretrain"] = json.loads((out / "config.json").read_text()).get("pretrain")
     atomic_write_json(out / "config.json", config)

@@ -15,6 +15,7 @@ from cadence_bullet.data.cache import Cache, chunk_name
 from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
 from cadence_bullet.perception.train import load_model
+from cadence_bullet.world.grid import depth_to_cm
 
 
 def pred_array(model_sha16: str, rho: float) -> str:
@@ -30,7 +31,7 @@ def predict_views(net, rgb: np.ndarray, rho: float, batch: int = 64) -> np.ndarr
     out = np.empty(rgb.shape[:3], np.uint16)
     for s in range(0, len(rgb), batch):
         x = torch.from_numpy(np.array(rgb[s:s + batch])).permute(0, 3, 1, 2)  # a writable copy of the memmap
-        out[s:s + batch] = np.round(net(x)[:, 0].numpy() * 100.0).astype(np.uint16)
+        out[s:s + batch] = depth_to_cm(net(x)[:, 0].numpy())
     return out
 
 

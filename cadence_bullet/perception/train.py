@@ -84,7 +84,8 @@ def _batches(ds, batch_size: int, shuffle: bool, seed: int, limit: int = 0) -> D
 
 @torch.no_grad()
 def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=None) -> dict[str, dict[str, float]]:
-    """Metrics per width over a data set (optionally only the samples where ``where(pose)`` holds)."""
+    """Metrics per width over a data set (optionally only the samples where ``where(pose)`` holds;
+    pose: (N, 5) float32 numpy array of x, y, z metres, yaw, pitch degrees; returns (N,) bool)."""
     net.eval()
     out = {}
     for rho in rhos or net.rhos:
@@ -93,7 +94,7 @@ def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=
         for batch in _batches(ds, batch_size, False, 0):
             rgb, depth = batch["rgb"], batch["depth"]
             if where is not None:
-                keep = where(batch["pose"])
+                keep = torch.as_tensor(np.asarray(where(batch["pose"].numpy())))
                 if not keep.any():
                     continue
                 rgb, depth = rgb[keep], depth[keep]

@@ -55,9 +55,8 @@ class KinematicDrone:
     def __init__(self, scene: Scene, cfg: DroneConfig):
         self.scene = scene
         self.cfg = cfg
-        self.res = scene.cfg.grid_res_m
-        self.alt = scene.cfg.flight_alt_m
-        self.n = scene.cfg.grid_cells
+        self.grid = scene.grid
+        self.res, self.alt, self.n = scene.grid.res_m, scene.grid.alt_m, scene.grid.n
         self.actions = action_set(cfg.move_magnitudes_m)
         if cfg.range_max_m < self.res + cfg.collision_threshold_m:
             raise PoseError(f"drone.range_max_m {cfg.range_max_m} must reach one step plus the collision threshold "
@@ -67,12 +66,7 @@ class KinematicDrone:
 
     # -- placement ----------------------------------------------------------------------
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
-        x0 = -self.scene.cfg.size_m / 2
-        return x0 + (ix + 0.5) * self.res, x0 + (iy + 0.5) * self.res
-
-    def cell_of(self, x: float, y: float) -> tuple[int, int]:
-        x0 = -self.scene.cfg.size_m / 2
-        return int(np.floor((x - x0) / self.res)), int(np.floor((y - x0) / self.res))
+        return self.grid.centre(ix, iy)
 
     def place(self, ix: int, iy: int, heading: int) -> None:
         """Put the drone on cell (ix, iy) facing heading index 0..3.
@@ -80,7 +74,7 @@ class KinematicDrone:
         Raises:
             PoseError: the cell is outside the map or occupied, or the heading is not 0..3.
         """
-        if not (0 <= ix < self.n and 0 <= iy < self.n):
+        if not self.grid.on_grid(ix, iy):
             raise PoseError(f"cell ({ix}, {iy}) is outside the {self.n} x {self.n} grid")
         if heading not in (0, 1, 2, 3):
             raise PoseError(f"heading index {heading} is not one of 0, 1, 2, 3 (0, 90, 180, 270 degrees)")
@@ -91,13 +85,13 @@ class KinematicDrone:
 
     def place_at(self, x: float, y: float, yaw_deg: float) -> None:
         """Put the drone on the cell containing (x, y) metres, facing yaw_deg (a multiple of 90)."""
-        half = self.scene.cfg.size_m / 2
-        if not (-half <= x < half and -half <= y < half):
+        if not self.grid.contains(x, y):
+            half = self.grid.size_m / 2
             raise PoseError(f"position ({x:g}, {y:g}) m is outside the map bounds [-{half:g}, {half:g})")
         h = (yaw_deg % 360.0) / 90.0
         if abs(h - round(h)) > 1e-6:
             raise PoseError(f"yaw {yaw_deg} deg is not one of 0, 90, 180, 270")
-        self.place(*self.cell_of(x, y), int(round(h)) % 4)
+        self.place(*self.grid.cell_of(x, y), int(round(h)) % 4)
 
     @property
     def pose(self) -> tuple[float, float, float, float]:
@@ -121,7 +115,7 @@ class KinematicDrone:
         for _ in range(steps):
             if not self.free_steps(np.array([self.ix]), np.array([self.iy]), np.array([h]))[0]:
                 nx, ny = self.ix + dx, self.iy + dy
-                stopped = "obstacle" if 0 <= nx < self.n and 0 <= ny < self.n else "edge"
+                stopped = "obstacle" if self.grid.on_grid(nx, ny) else "edge"
                 break
             self.ix, self.iy = self.ix + dx, self.iy + dy
             done += 1
@@ -143,12 +137,11 @@ class KinematicDrone:
         """
         ix, iy, heading = (np.asarray(a, np.int64).ravel() for a in (ix, iy, heading))
         nx, ny = ix + _STEP[heading, 0], iy + _STEP[heading, 1]
-        ok = (nx >= 0) & (nx < self.n) & (ny >= 0) & (ny < self.n)
+        ok = self.grid.on_grid(nx, ny)
         ok[ok] = ~self.scene.grids["occupied"][nx[ok], ny[ok]]
         if ok.any():
-            x0 = -self.scene.cfg.size_m / 2
-            poses = np.stack([x0 + (ix[ok] + 0.5) * self.res, x0 + (iy[ok] + 0.5) * self.res,
-                              np.full(int(ok.sum()), self.alt), np.asarray(HEADINGS_DEG)[heading[ok]]], 1)
+            x, y = self.grid.centre(ix[ok], iy[ok])
+            poses = np.stack([x, y, np.full(int(ok.sum()), self.alt), np.asarray(HEADINGS_DEG)[heading[ok]]], 1)
             ahead = self.sensor.measure(poses, ("forward",))[:, 0]
             ok[ok] = ahead - self.res >= self.cfg.collision_threshold_m
         return ok

@@ -14,6 +14,7 @@ from cadence_bullet.config import WorldConfig
 from cadence_bullet.errors import WorldSpecError
 from cadence_bullet.sim._bullet import pybullet as p
 from cadence_bullet.world.geometry import object_geometry
+from cadence_bullet.world.grid import Grid
 from cadence_bullet.world.spec import load_grids
 
 MAX_RAYS_PER_BATCH = 16383  # rayTestBatch silently returns nothing for 16,384 rays or more
@@ -28,6 +29,7 @@ class Scene:
     world: dict
     cfg: WorldConfig
     grids: dict[str, np.ndarray]
+    grid: Grid
     render_bodies: list[int] = field(default_factory=list)
     collision_bodies: list[int] = field(default_factory=list)
     body_object: dict[int, int] = field(default_factory=dict)
@@ -72,7 +74,7 @@ def load_world(world_dir: str | Path, client: int | None = None, collision: bool
     if client is None:
         client = connect()
     kw = {"physicsClientId": client}
-    scene = Scene(client, world_dir, world, cfg, grids)
+    scene = Scene(client, world_dir, world, cfg, grids, Grid.of(cfg))
     textures: dict[str, int] = {}
     for m in world["render_meshes"] if render else ():
         vs = p.createVisualShape(p.GEOM_MESH, fileName=str(world_dir / m["file"]), **kw)
@@ -151,11 +153,8 @@ def probe_cells(scene: Scene, ix: np.ndarray, iy: np.ndarray, n_lines: int = 11)
         horizontal ray across the square hits, or the centre is inside a body);
         above (M,) bool: a vertical ray from high above down to flight altitude hits something.
     """
-    res = scene.cfg.grid_res_m
-    alt = scene.cfg.flight_alt_m
-    x0 = -scene.cfg.size_m / 2
-    cx = x0 + (np.asarray(ix) + 0.5) * res
-    cy = x0 + (np.asarray(iy) + 0.5) * res
+    res, alt = scene.grid.res_m, scene.grid.alt_m
+    cx, cy = scene.grid.centre(np.asarray(ix), np.asarray(iy))
     m = len(cx)
     offs = np.linspace(-res / 2, res / 2, n_lines)
     # rays along x at several y offsets, and along y at several x offsets, across the square

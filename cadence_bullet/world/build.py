@@ -21,10 +21,11 @@ from cadence_bullet.config import WorldConfig
 from cadence_bullet.errors import WorldSpecError
 from cadence_bullet.fsutil import atomic_write_bytes, json_bytes, npz_bytes, sha256_bytes
 from cadence_bullet.world.geometry import ground_geometry, object_geometry
+from cadence_bullet.world.grid import HOLDOUT_QUADRANT, QUADRANTS
 from cadence_bullet.world.layout import generate_objects
 from cadence_bullet.world.mapplot import render_map
 from cadence_bullet.world.meshes import group_by_tile, obj_bytes
-from cadence_bullet.world.occupancy import HOLDOUT_QUADRANT, build_grids
+from cadence_bullet.world.occupancy import build_grids
 from cadence_bullet.world.spec import SCHEMA_VERSION, validate_world_dir
 from cadence_bullet.world.textures import GROUND_MATERIALS, draw_texture
 
@@ -77,7 +78,7 @@ def build_world_files(cfg: WorldConfig, seed: int, preset: str, with_map: bool =
         "quadrants": {q: {"x": [0.0 if "E" in q else -half, half if "E" in q else 0.0],
                           "y": [0.0 if "N" in q else -half, half if "N" in q else 0.0],
                           "split": "holdout" if q == HOLDOUT_QUADRANT else "train"}
-                      for q in ("NE", "NW", "SW", "SE")},
+                      for q in QUADRANTS},
         "objects": objects,
         "render_meshes": meshes,
         "textures": textures,

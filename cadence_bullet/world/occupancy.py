@@ -1,7 +1,6 @@
 """The flight-plane occupancy grid, height map and quadrant map of a world.
 
-Grids are (n, n) arrays indexed ``[ix, iy]``: cell ``(ix, iy)`` is the square of side
-``grid_res_m`` whose centre is ``x = -size/2 + (ix + 0.5) * res``, ``y = -size/2 + (iy + 0.5) * res``.
+Grids are (n, n) arrays indexed ``[ix, iy]`` over the cells of :class:`cadence_bullet.world.grid.Grid`.
 
 Layers (all computed exactly from the convex collision solids of :mod:`geometry`):
 
@@ -11,7 +10,7 @@ Layers (all computed exactly from the convex collision solids of :mod:`geometry`
   ``safety_margin`` on every side. This is the grid the drone and A* fly on; ``solid`` implies it.
 - ``height``: the highest solid surface above the cell centre, metres (0 on open ground). This is
   what a vertical ray from above sees.
-- ``quadrant``: 0 NE (x >= 0, y >= 0), 1 NW (x < 0, y >= 0: the hold-out region), 2 SW, 3 SE.
+- ``quadrant``, ``holdout``: the quadrant of each cell centre and the hold-out mask (``grid``).
 """
 
 from __future__ import annotations
@@ -20,23 +19,9 @@ import numpy as np
 
 from cadence_bullet.config import WorldConfig
 from cadence_bullet.world.geometry import Mesh
+from cadence_bullet.world.grid import Grid
 
-QUADRANTS = ("NE", "NW", "SW", "SE")
-HOLDOUT_QUADRANT = "NW"
 _EPS = 1e-9
-
-
-def cell_centres(cfg: WorldConfig) -> np.ndarray:
-    """(n,) float64 centre coordinates of the cells along x (and, identically, along y), metres."""
-    n = cfg.grid_cells
-    return -cfg.size_m / 2 + (np.arange(n) + 0.5) * cfg.grid_res_m
-
-
-def quadrant_of(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Quadrant index (see module docstring) of points, int8 of the broadcast shape."""
-    x, y = np.asarray(x), np.asarray(y)
-    q = np.where(x >= 0, np.where(y >= 0, 0, 3), np.where(y >= 0, 1, 2))
-    return q.astype(np.int8)
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> float:
@@ -125,9 +110,10 @@ def _top_at(solid: Mesh, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def build_grids(solids: list[Mesh], cfg: WorldConfig) -> dict[str, np.ndarray]:
     """All layers of the module docstring for the given collision solids."""
-    n, res = cfg.grid_cells, cfg.grid_res_m
-    centres = cell_centres(cfg)
-    x0 = -cfg.size_m / 2
+    grid = Grid.of(cfg)
+    n, res = grid.n, grid.res_m
+    centres = grid.centres()
+    x0 = grid.x0
     solid = np.zeros((n, n), bool)
     occupied = np.zeros((n, n), bool)
     height = np.zeros((n, n), np.float32)
@@ -156,14 +142,12 @@ def build_grids(solids: list[Mesh], cfg: WorldConfig) -> dict[str, np.ndarray]:
         if len(fp):
             gx, gy = cells_in(fp.min(axis=0), fp.max(axis=0), margin)
             occupied[gx, gy] |= polygon_hits_squares(fp, centres[gx], centres[gy], res / 2 + margin)
-    gx, gy = np.meshgrid(centres, centres, indexing="ij")
-    quadrant = quadrant_of(gx, gy)
     return {
         "solid": solid,
         "occupied": occupied | solid,
         "height": height,
-        "quadrant": quadrant,
-        "holdout": quadrant == QUADRANTS.index(HOLDOUT_QUADRANT),
+        "quadrant": grid.quadrant_map(),
+        "holdout": grid.holdout_mask(),
         "centres_m": centres,
         "grid_res_m": np.float64(res),
         "flight_alt_m": np.float64(alt),

@@ -24,6 +24,7 @@ from cadence_bullet.config import WorldConfig, apply_overrides
 from cadence_bullet.errors import ConfigError, WorldSpecError
 from cadence_bullet.fsutil import sha256_file
 from cadence_bullet.world.geometry import FLAT_KINDS, KINDS
+from cadence_bullet.world.grid import HOLDOUT_QUADRANT, QUADRANTS
 from cadence_bullet.world.textures import MATERIALS
 
 SCHEMA_VERSION = 1
@@ -99,10 +100,10 @@ def validate_spec(data: dict, path: Path) -> WorldConfig:
         if abs(got - want) > 1e-6:
             _fail(path, f"bounds.{key}", f"expected {want} for size_m {cfg.size_m}, got {got}")
     quads = _need(path, data, "quadrants", "quadrants", dict)
-    if sorted(quads) != ["NE", "NW", "SE", "SW"]:
-        _fail(path, "quadrants", f"expected NE, NW, SE, SW, got {sorted(quads)}")
-    if quads["NW"].get("split") != "holdout":
-        _fail(path, "quadrants.NW.split", "the top-left quadrant must be the hold-out region")
+    if sorted(quads) != sorted(QUADRANTS):
+        _fail(path, "quadrants", f"expected {', '.join(sorted(QUADRANTS))}, got {sorted(quads)}")
+    if quads[HOLDOUT_QUADRANT].get("split") != "holdout":
+        _fail(path, f"quadrants.{HOLDOUT_QUADRANT}.split", "the top-left quadrant must be the hold-out region")
 
     objects = _need(path, data, "objects", "objects", list)
     for i, obj in enumerate(objects):

@@ -309,3 +309,30 @@ def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(
     assert [h["success_rate"] for h in val.history] == [0.5, 0.2, 0.7, 0.6, 0.6]
     assert saved == [0.5, 0.7] and val.best == 0.7
     assert go == [True] * 7 + [False]  # two validations without improvement after 0.7
+
+
+@pytest.mark.slow
+def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
+    """Trained with non-default widths on tiny, the run is evaluated, reported and resumed with no
+    --preset: the evaluation reproduces the run's own test results exactly, widths decoded right."""
+    import json
+
+    from cadence_bullet.cli import main
+
+    cache, paths, cfg = nav_data
+    run = tmp_path / "run"
+    assert main(["train", "--preset", "tiny", "--world", str(tmp_path), "--cache", str(cache), "--paths",
+                 str(paths), "--mode", "adaptive", "--rhos", "1,0.25,0", "--timesteps", "300", "--out", str(run),
+                 "--quiet", "--threads", "1"]) == 0
+    record = json.loads((run / "config.json").read_text())
+    assert record["preset"]["nav"]["rhos"] == [1.0, 0.25, 0.0] and record["algorithm"] == "double_dqn"
+    assert record["inputs"]["predictions"] and record["inputs"]["world"]["world_json_sha256"]
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--split", "test"]) == 0
+    own = json.loads((run / "test.json").read_text())
+    again = json.loads((run / "eval_test.json").read_text())
+    assert again["summary"] == {**own["summary"], "backend": "cache"}
+    assert again["paths"] == own["paths"] and {r for p in own["paths"] for r in p["rhos"]} <= {1.0, 0.25, 0.0}
+    assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
+    assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
+    assert json.loads((run / "state.json").read_text())["timesteps"] >= 400

@@ -64,7 +64,7 @@ def test_placement_is_validated(tiny_scene):
     fx, fy = np.argwhere(~occ)[0]
     drone.place(int(fx), int(fy), 1)
     x, y, z, yaw = drone.pose
-    assert (z, yaw) == (4.0, 90.0) and drone.cell_of(x, y) == (fx, fy)
+    assert (z, yaw) == (4.0, 90.0) and drone.grid.cell_of(x, y) == (fx, fy)
 
 
 def test_moves_never_enter_obstacles_and_stop_short(tiny_scene):

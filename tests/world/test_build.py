@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from cadence_bullet.world.build import build_world_files, world_solids
+from cadence_bullet.world.grid import QUADRANTS, quadrant_of
 from cadence_bullet.world.layout import generate_objects
-from cadence_bullet.world.occupancy import QUADRANTS, quadrant_of
 
 from ..conftest import REPO
 

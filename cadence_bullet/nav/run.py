@@ -1,0 +1,66 @@
+"""Run folders that describe themselves.
+
+A training run's ``config.json`` stores everything needed to rebuild its env and evaluate, resume
+or report it without repeating a flag: the whole resolved preset, the algorithm, the mode and
+widths, the seed, and its inputs (world, cache, path set, the depth network's predictions), each
+with the checksum that names it. ``load_run`` reads it back; ``run_env`` rebuilds the env.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from cadence_bullet.config import Preset, preset_from_dict
+from cadence_bullet.errors import ConfigError, DatasetError
+
+SCHEMA_VERSION = 2
+ALGORITHM = "double_dqn"  # SB3's DQN with the double-DQN target, DQfD's demonstrations and margin loss
+
+
+def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dict:
+    """The description of a run whose training env is ``env`` (a CadenceNavEnv on the cache)."""
+    b = env.backend
+    return {"schema_version": SCHEMA_VERSION, "algorithm": ALGORITHM, "mode": mode, "static_rho": static_rho,
+            "seed": seed, "preset": cfg.to_dict(),
+            "cache": str(Path(b.cache.folder).resolve()), "paths": str(Path(env.paths_dir).resolve()),
+            "inputs": {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
+                       "moves": b.moves_key, "paths_request": env.paths_request,
+                       "predictions": None if b.ground_truth else b.model_sha},
+            # kept at the top level for readers of schema 1 (report, older tools)
+            "nav": cfg.to_dict()["nav"], "dqn": cfg.to_dict()["dqn"], "energy": cfg.energy.profile}
+
+
+def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Preset, dict]:
+    """(the run's preset, its config.json).
+
+    A run written before runs stored their preset (schema 1) needs ``fallback``, the preset it was
+    trained with.
+
+    Raises:
+        DatasetError: not a run folder, or a schema-1 run without ``fallback``.
+    """
+    path = Path(run_dir) / "config.json"
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing (not a training run folder)") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+    if "preset" in record:
+        try:
+            return preset_from_dict(record["preset"]), record
+        except ConfigError as e:
+            raise DatasetError(f"{path}: preset: {e}") from None
+    if fallback is None:
+        raise DatasetError(f"{path}: written before run folders stored their preset; give --preset")
+    return fallback, record
+
+
+def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0):
+    """The env a run was trained and tested in: same cache, paths, mode, widths and predictions."""
+    from cadence_bullet.nav.env import CadenceNavEnv
+
+    model = (record.get("inputs") or {}).get("predictions")
+    return CadenceNavEnv(record["cache"], record["paths"], cfg, mode=record["mode"], static_rho=record["static_rho"],
+                         seed=seed, model=model, backend=backend)
