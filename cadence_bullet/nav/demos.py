@@ -54,8 +54,8 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
         obs, _ = env.reset(options={"split": "train", "index": i})
         ctg = planner.cost_to_go(tuple(int(v) for v in paths.target[i]), int(paths.length[i])) if all_optimal else None
         for a in paths.actions_of(i):
-            s = env._state
-            state = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
+            e = env.episode
+            state = int(env.motion.state_index(e.ix, e.iy, e.heading))
             if ctg is None:
                 motion_ok = np.arange(n_motion) == a
             else:
@@ -87,20 +87,16 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0) 
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
     idx = gen.permutation(len(paths))[:n_paths]
-    planner = Planner(env.motion, env.res, env.cfg.paths.goal_radius_m)
-    n_rho = len(env.rhos) if env.mode == "adaptive" else 1
     depth, vec, expert = [], [], []
     for i in (int(k) for k in idx):
         obs, _ = env.reset(options={"split": "train", "index": i})
-        ctg = planner.cost_to_go(tuple(int(v) for v in paths.target[i]))
         done = False
         while not done:
-            s = env._state
-            state = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
-            if ctg[state] > 0:
+            optimal = env.optimal_actions()
+            if optimal.any():  # not at the goal (nor cut off from it)
                 depth.append(obs["depth"])
                 vec.append(obs["vec"])
-                expert.append(np.tile(ctg[planner.table[:, state]] == ctg[state] - 1, n_rho))
+                expert.append(optimal)
             action, _ = model.predict(obs, deterministic=True)
             obs, _, terminated, truncated, _ = env.step(int(action))
             done = terminated or truncated

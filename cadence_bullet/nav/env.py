@@ -33,6 +33,7 @@ observations in both. Episodes come from a curriculum sampler (train) or, by ``r
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
@@ -67,6 +68,30 @@ def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndar
 def _unit(v: float) -> float:
     """Map v in [0, 1] into [0.1, 1] (0 is reserved for 'missing')."""
     return 0.1 + 0.9 * min(max(v, 0.0), 1.0)
+
+
+@dataclass
+class Episode:
+    """The episode in progress: where the drone is, where it goes, what it has perceived."""
+
+    ix: int
+    iy: int
+    heading: int
+    """Heading index 0..3 (0, 90, 180, 270 degrees)."""
+    tx: int
+    ty: int
+    """The target cell."""
+    steps: int
+    split: str
+    index: int
+    """The path's index in its split."""
+    level: int
+    max_steps: int
+    """The time limit, actions."""
+    depth: np.ndarray
+    """(tau, H, W) uint8 FIFO of depth maps, newest first."""
+    vec: np.ndarray
+    """(4 * tau,) float32 FIFO of the pose vectors, newest first."""
 
 
 class CadenceNavEnv(gym.Env):
@@ -141,7 +166,9 @@ class CadenceNavEnv(gym.Env):
         self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
         self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
         self._cursor = {"val": 0, "test": 0}
-        self._state = None
+        self.episode: Episode | None = None
+        self._planner = None
+        self._cost_to_go: tuple | None = None
         self._maps: dict[tuple[int, float], np.ndarray] = {}
         self._costs: dict[float, tuple[float, float, bool]] = {}
 
@@ -207,34 +234,51 @@ class CadenceNavEnv(gym.Env):
         k = self.nav.time_limit_factor_train if split == "train" else self.nav.time_limit_factor_eval
         rho = float(self.nav.initial_rho) if self.mode == "adaptive" else self.rhos[0]
         t = self.nav.tau
-        self._state = {"ix": ix, "iy": iy, "h": h, "tx": tx, "ty": ty, "steps": 0, "split": split, "index": index,
-                       "level": int(ps.level[index]), "max_steps": math.ceil(k * int(ps.length[index])),
-                       "depth": np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
-                       "vec": np.zeros(4 * t, np.float32)}
+        self.episode = Episode(ix, iy, h, tx, ty, 0, split, index, int(ps.level[index]),
+                               math.ceil(k * int(ps.length[index])),
+                               np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
+                               np.zeros(4 * t, np.float32))
         self._push(rho)
         return self._obs(), self._info(rho, *self._energy(rho), False)
 
     def _push(self, rho: float) -> None:
-        s = self._state
-        s["depth"][1:] = s["depth"][:-1].copy()
-        s["depth"][0] = self._perceive(s["ix"], s["iy"], s["h"], rho)
-        s["vec"][4:] = s["vec"][:-4].copy()
-        s["vec"][:4] = self._vec(s["ix"], s["iy"], s["h"], s["tx"], s["ty"])
+        e = self.episode
+        e.depth[1:] = e.depth[:-1].copy()
+        e.depth[0] = self._perceive(e.ix, e.iy, e.heading, rho)
+        e.vec[4:] = e.vec[:-4].copy()
+        e.vec[:4] = self._vec(e.ix, e.iy, e.heading, e.tx, e.ty)
 
     def _obs(self) -> dict:
-        return {"depth": self._state["depth"].copy(), "vec": self._state["vec"].copy()}
+        return {"depth": self.episode.depth.copy(), "vec": self.episode.vec.copy()}
+
+    def optimal_actions(self) -> np.ndarray:
+        """(n_actions,) bool: the actions that start a shortest path (fewest actions, the planner's
+        motion model) from the current state to the goal; every width of an optimal motion counts.
+        All False at the goal or where the goal cannot be reached."""
+        from cadence_bullet.data.planning import Planner
+
+        e = self.episode
+        if self._planner is None:
+            self._planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
+        if self._cost_to_go is None or self._cost_to_go[0] != (e.tx, e.ty):
+            self._cost_to_go = ((e.tx, e.ty), self._planner.cost_to_go((e.tx, e.ty)))
+        ctg = self._cost_to_go[1]
+        state = int(self.motion.state_index(e.ix, e.iy, e.heading))
+        motions = (ctg[self._planner.table[:, state]] == ctg[state] - 1) if ctg[state] > 0 else np.zeros(
+            self.n_motion, bool)
+        return np.tile(motions, len(self.rhos) if self.mode == "adaptive" else 1)
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
         """World (x, y) metres of a cell centre."""
         return self.grid.centre(ix, iy)
 
     def _info(self, rho, energy, latency, acquired, avoided, reason=None) -> dict:
-        s = self._state
+        e = self.episode
         done = reason == "goal"
-        return {"is_success": done, "steps": s["steps"], "rho": rho, "energy_mJ": energy, "latency_ms": latency,
-                "acquired": acquired, "avoidance_triggered": avoided, "heading": s["h"], "level": s["level"],
-                "position": self.cell_centre(s["ix"], s["iy"]),
-                "path_id": (s["split"], s["index"]), "termination_reason": reason}
+        return {"is_success": done, "steps": e.steps, "rho": rho, "energy_mJ": energy, "latency_ms": latency,
+                "acquired": acquired, "avoidance_triggered": avoided, "heading": e.heading, "level": e.level,
+                "position": self.cell_centre(e.ix, e.iy),
+                "path_id": (e.split, e.index), "termination_reason": reason}
 
     def decode(self, action: int) -> tuple[int, float]:
         """(motion action index, width of the next perception) of an action index."""
@@ -244,16 +288,16 @@ class CadenceNavEnv(gym.Env):
         return a, self.rhos[0]
 
     def step(self, action):
-        s = self._state
+        e = self.episode
         motion, rho = self.decode(action)
-        s["ix"], s["iy"], s["h"], stopped = self.backend.move(s["ix"], s["iy"], s["h"], motion)
-        s["steps"] += 1
+        e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
+        e.steps += 1
         energy, latency, acquired = self._energy(rho)
         self._push(rho)
-        d = math.hypot((s["tx"] - s["ix"]) * self.res, (s["ty"] - s["iy"]) * self.res)
+        d = math.hypot((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res)
         nav = self.nav
         terminated = d <= self.cfg.paths.goal_radius_m + 1e-9
-        truncated = not terminated and s["steps"] >= s["max_steps"]
+        truncated = not terminated and e.steps >= e.max_steps
         if terminated:
             reward, reason = nav.goal_reward, "goal"
         elif truncated:

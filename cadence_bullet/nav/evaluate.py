@@ -80,11 +80,11 @@ class GreedyPolicy:
         self.env = env
 
     def predict(self, obs, deterministic: bool = True):
-        env, s = self.env, self.env._state
+        env, e = self.env, self.env.episode
         best, best_d = 0, float("inf")
         for a in range(env.n_motion):
-            ix, iy, _, _, _ = env.motion.step(s["ix"], s["iy"], s["h"], a)
-            d = (ix - s["tx"]) ** 2 + (iy - s["ty"]) ** 2
+            ix, iy, _, _, _ = env.motion.step(e.ix, e.iy, e.heading, a)
+            d = (ix - e.tx) ** 2 + (iy - e.ty) ** 2
             if d < best_d:
                 best, best_d = a, d
         return best, None  # in adaptive mode index `best` pairs the motion with rhos[0], the largest

@@ -168,8 +168,8 @@ def test_dagger_labels_the_states_the_policy_visits(nav_data):
         o, _ = env.reset(options={"split": "train", "index": int(i)})
         done = False
         while not done:
-            s = env._state
-            st = int(env.motion.state_index(s["ix"], s["iy"], s["h"]))
+            e = env.episode
+            st = int(env.motion.state_index(e.ix, e.iy, e.heading))
             if ctg[st] > 0:
                 assert np.array_equal(obs["vec"][row], o["vec"])
                 for m in range(env.n_motion):
