@@ -7,6 +7,7 @@ Stages (each a module, each a script in ``scripts/``):
     perception -> the slimmable depth network (``cadence_bullet.perception``)
     energy -> energy profiles and the local benchmark (``cadence_bullet.energy``)
     nav    -> the navigation-and-adaptation env and double DQN (``cadence_bullet.nav``)
+    analysis -> tables and figures from run folders (``cadence_bullet.analysis``)
 
 Importing the package registers the gymnasium env ``cadence_bullet/CadenceNav-v0``.
 """

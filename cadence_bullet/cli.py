@@ -331,7 +331,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from cadence_bullet.nav.report import nav_report
+    from cadence_bullet.analysis.report import nav_report
 
     report = nav_report(args.runs, args.out, _fallback_preset(args))
     for name, r in report["runs"].items():

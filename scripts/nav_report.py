@@ -2,7 +2,7 @@
 """The paper's navigation figures (learning curves, success against energy, success per level,
 where and why the adaptive policy slims the network) and a table, from finished runs:
 
-    python scripts/nav_report.py --preset quick --runs runs/quick-7/ground-truth-s0 \\
+    python scripts/nav_report.py --runs runs/quick-7/ground-truth-s0 \\
         runs/quick-7/static-1-s0 runs/quick-7/adaptive-I-s0 --out runs/quick-7/report
 
 Same as ``cadence report``; see ``--help``.

@@ -9,10 +9,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 # import name -> distribution name, where they differ
-DISTRIBUTION = {"cv2": "opencv-python-headless", "yaml": "pyyaml", "pynvml": "nvidia-ml-py",
-                "stable_baselines3": "stable-baselines3"}
-# optional on one kind of machine only, imported inside try/except ImportError
-OPTIONAL = {"jtop"}  # jetson-stats: exists on Jetson boards only
+DISTRIBUTION = {"cv2": "opencv-python-headless", "yaml": "pyyaml", "stable_baselines3": "stable-baselines3"}
+OPTIONAL: set[str] = set()  # modules imported only inside try/except ImportError on one kind of machine
 
 
 def _declared() -> set[str]:

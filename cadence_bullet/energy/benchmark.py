@@ -1,6 +1,7 @@
 """Benchmark the depth network on this machine: latency per forward pass and, where the machine
-can tell, power and energy (Intel RAPL through /sys/class/powercap, NVML on an NVIDIA GPU, jtop on
-a Jetson). Where no power source is readable the profile says so and stores null, never a guess.
+can tell, power and energy, read through Zeus (RAPL for CPU and DRAM, NVML for NVIDIA GPUs, the
+power rails of Jetson boards). Where no power source is readable the profile says so and stores
+null, never a guess.
 
 As the paper measured Table I: iterate over a set of real RGB images, warm up first, then repeat
 in randomised order over (network, image) pairs; latency is per pass (batch 1); energy per pass is
@@ -9,7 +10,6 @@ the power counter integrated over the pass.
 
 from __future__ import annotations
 
-import glob
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,60 +20,61 @@ import torch
 from cadence_bullet.perception.network import SlimmableDepthNet
 
 
-class RaplMeter:
-    """Cumulative package energy from Intel RAPL (joules), summed over the readable packages."""
+class ZeusMeter:
+    """Energy of a block of code, read through Zeus (the ML.ENERGY project's ``ZeusMonitor``): an
+    NVIDIA GPU by NVML, the CPU packages and DRAM by Intel/AMD RAPL, a Jetson board by its power
+    rails (whole-board energy, as the paper's Table I).
 
-    name = "intel-rapl (/sys/class/powercap)"
+    Args:
+        device: 'cpu' (CPU packages + DRAM, or the SoC's total) or 'cuda[:k]' (that GPU, or the SoC's total).
 
-    def __init__(self, zones: list[Path]):
-        self.zones = zones
-        self.ranges = [int((z / "max_energy_range_uj").read_text()) for z in zones]
-        self._last = [int((z / "energy_uj").read_text()) for z in zones]
-        self._total = 0
+    Attributes:
+        sources: what Zeus can read here, empty when nothing.
+    """
 
-    def joules(self) -> float:
-        for k, z in enumerate(self.zones):
-            now = int((z / "energy_uj").read_text())
-            self._total += (now - self._last[k]) % self.ranges[k]  # the counter wraps
-            self._last[k] = now
-        return self._total / 1e6
+    def __init__(self, device: str):
+        import logging
+
+        from zeus.monitor import ZeusMonitor
+
+        logging.getLogger("zeus").setLevel(logging.ERROR)  # its "no GPU / no RAPL" notes are ours to say
+        cuda = device.startswith("cuda")
+        gpus = [torch.device(device).index or 0] if cuda else []
+        self.monitor = ZeusMonitor(gpu_indices=gpus, cpu_indices=None if not cuda else [],
+                                   sync_execution_with="torch")
+        self.soc = type(self.monitor.soc).__name__ != "EmptySoC"
+        self.sources = ([f"GPU {g} (NVML)" for g in self.monitor.gpu_indices]
+                        + [f"CPU package {c} (RAPL)" for c in self.monitor.cpu_indices]
+                        + ([f"SoC ({type(self.monitor.soc).__name__})"] if self.soc else []))
+        self._n = 0
+
+    def begin(self) -> None:
+        self._n += 1
+        self.monitor.begin_window(f"pass-{self._n}", sync_execution=True)
+
+    def end(self) -> float:
+        """Joules since ``begin``."""
+        m = self.monitor.end_window(f"pass-{self._n}", sync_execution=True)
+        if self.soc and m.soc_energy is not None and getattr(m.soc_energy, "total_energy_mj", None) is not None:
+            return m.soc_energy.total_energy_mj / 1000.0  # the whole board, as Table I
+        return (sum(m.gpu_energy.values()) + sum((m.cpu_energy or {}).values())
+                + sum((m.dram_energy or {}).values()))
 
 
-class NvmlMeter:
-    name = "NVML (total energy counter)"
+def find_power_meter(device: str) -> tuple[ZeusMeter | None, str]:
+    """A Zeus meter for ``device`` where it can read energy, and a sentence saying what it found.
 
-    def __init__(self):
-        import pynvml
-
-        pynvml.nvmlInit()
-        self._nvml = pynvml
-        self._h = pynvml.nvmlDeviceGetHandleByIndex(0)
-        self._nvml.nvmlDeviceGetTotalEnergyConsumption(self._h)
-
-    def joules(self) -> float:
-        return self._nvml.nvmlDeviceGetTotalEnergyConsumption(self._h) / 1e3  # millijoules
-
-
-def find_power_meter(device: str) -> tuple[object | None, str]:
-    """The first readable power source for ``device`` and a sentence saying what was found."""
-    if device.startswith("cuda"):
-        try:
-            return NvmlMeter(), "NVML"
-        except Exception as e:  # noqa: BLE001 (any failure means: not readable here)
-            return None, f"no power source: NVML not readable ({type(e).__name__})"
-    zones = [Path(p) for p in sorted(glob.glob("/sys/class/powercap/intel-rapl:[0-9]"))]
+    Where nothing is readable (no NVML device, no readable RAPL zone, no Jetson) the meter is None
+    and the sentence gives the reason: the profile then stores null power, never an estimate.
+    """
     try:
-        if zones:
-            return RaplMeter(zones), "Intel RAPL"
-    except OSError as e:
-        return None, f"no power source: RAPL present but not readable ({e.strerror})"
-    try:
-        import jtop  # noqa: F401
-
-        return None, "no power source: jtop is installed but the Jetson reader is not wired in yet"
-    except ImportError:
-        pass
-    return None, "no power source: no /sys/class/powercap (RAPL), no NVML device, no jtop"
+        meter = ZeusMeter(device)
+    except Exception as e:  # noqa: BLE001 (Zeus raises on unreadable RAPL permissions and the like)
+        return None, f"no power source: Zeus could not start ({type(e).__name__}: {str(e).splitlines()[0][:120]})"
+    if not meter.sources:
+        what = "no NVML device" if device.startswith("cuda") else "no readable RAPL zone"
+        return None, f"no power source: Zeus finds {what} and no Jetson or other SoC on this machine"
+    return meter, "Zeus: " + ", ".join(meter.sources)
 
 
 @dataclass
@@ -112,14 +113,15 @@ def benchmark(networks: list[tuple[SlimmableDepthNet, float]], images: np.ndarra
             m, rho = networks[k]
             m.set_width(rho)
             sync()
-            e0 = meter.joules() if meter else 0.0
+            if meter:
+                meter.begin()
             t0 = time.perf_counter()
             m(x[i][None])
             sync()
             dt = time.perf_counter() - t0
             results[k].latencies_ms.append(1000 * dt)
             if meter:
-                results[k].energy_mj.append(1000 * (meter.joules() - e0))
+                results[k].energy_mj.append(1000 * meter.end())
     return results
 
 

@@ -1,5 +1,6 @@
 import json
 
+import numpy as np
 import pytest
 
 from cadence_bullet.cli import main
@@ -93,3 +94,42 @@ def test_profile_is_chosen_in_the_config(tmp_path):
     f = tmp_path / "o.yaml"
     f.write_text(f"energy:\n  profile: {SHIPPED / 'jetson-orin-nano.json'}\n")
     assert load_profile(load_config("quick", f).energy.profile).sizes[-1] == 256
+
+
+def test_zeus_meter_turns_windows_into_energy_per_pass(monkeypatch):
+    """A stand-in ZeusMonitor whose RAPL package counter gains 2 J and DRAM 0.5 J per window: every
+    pass is priced at 2,500 mJ. (This machine exposes no power source, so the real Zeus finds none.)"""
+    import types
+
+    import zeus.monitor
+
+    from cadence_bullet.energy.benchmark import benchmark, find_power_meter
+    from cadence_bullet.perception.network import SlimmableDepthNet
+
+    class FakeMonitor:
+        def __init__(self, gpu_indices, cpu_indices, sync_execution_with):
+            self.gpu_indices, self.cpu_indices = [], [0]
+            self.soc = type("EmptySoC", (), {})()
+            self.open = set()
+
+        def begin_window(self, key, sync_execution=True):
+            self.open.add(key)
+
+        def end_window(self, key, sync_execution=True):
+            self.open.remove(key)
+            return types.SimpleNamespace(gpu_energy={}, cpu_energy={0: 2.0}, dram_energy={0: 0.5}, soc_energy=None)
+
+    monkeypatch.setattr(zeus.monitor, "ZeusMonitor", FakeMonitor)
+    meter, note = find_power_meter("cpu")
+    assert note == "Zeus: CPU package 0 (RAPL)"
+    images = np.zeros((2, 36, 64, 3), np.uint8)
+    (r,) = benchmark([(SlimmableDepthNet(16, (1.0,)), 1.0)], images, warmup=1, repeats=1, meter=meter)
+    assert r.energy_mj == [2500.0, 2500.0] and not meter.monitor.open
+
+
+def test_without_a_power_source_the_reason_is_given():
+    from cadence_bullet.energy.benchmark import find_power_meter
+
+    meter, note = find_power_meter("cpu")
+    if meter is None:  # this machine (no RAPL zone readable, no GPU, no Jetson)
+        assert note.startswith("no power source: Zeus")
