@@ -47,6 +47,7 @@ from cadence_bullet.data.paths import load_path_sets
 from cadence_bullet.energy.profile import load_profile
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.sim.pose_sensor import PoseSensor
 from cadence_bullet.world.grid import cm_to_depth
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
 
@@ -165,6 +166,7 @@ class CadenceNavEnv(gym.Env):
         sizes = [len(np.flatnonzero(self.paths["train"].level == lv)) for lv in range(cfg.paths.n_levels)]
         self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
         self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
+        self.pose_sensor = PoseSensor.from_config(cfg.drone, seed)
         self._cursor = {"val": 0, "test": 0}
         self.episode: Episode | None = None
         self._planner = None
@@ -201,24 +203,30 @@ class CadenceNavEnv(gym.Env):
                 self._costs[rho] = ((c.energy_mJ or 0.0), c.latency_ms, c.acquired)
         return self._costs[rho]
 
-    def _vec(self, ix: int, iy: int, h: int, tx: int, ty: int) -> np.ndarray:
-        dx, dy = (tx - ix) * self.res, (ty - iy) * self.res
-        dist = math.hypot(dx, dy)
-        bearing = math.atan2(dy, dx)
+    def _vec(self, e: Episode) -> np.ndarray:
+        """(4,) float32 of the module docstring, from the GPS/IMU reading of the drone's pose (exact
+        where the pose sensor's noise is 0)."""
+        x, y, _, yaw = self.pose_sensor.read(*self.grid.centre(e.ix, e.iy), self.grid.alt_m, HEADINGS_DEG[e.heading])
+        tx, ty = self.grid.centre(e.tx, e.ty)
+        dist = math.hypot(tx - x, ty - y)
+        bearing = math.atan2(ty - y, tx - x)
         if self.nav.egocentric_bearing:
             # relative to the heading and shifted by half a turn: straight ahead maps to the middle of
             # the range (0.55) and the wrap-around lies behind the drone, not in front of it
-            bearing = bearing - math.radians(HEADINGS_DEG[h]) + math.pi
+            bearing = bearing - math.radians(yaw) + math.pi
+        h = int(round(yaw / 90.0)) % 4  # the heading the reading is nearest
         sx, sy = HEADING_STEP[h]
-        cells_ahead = (self.n - 1 - ix if sx > 0 else ix) if sx else (self.n - 1 - iy if sy > 0 else iy)
+        half = self.size_m / 2
+        ahead = (half - x if sx > 0 else x + half) if sx else (half - y if sy > 0 else y + half)
         return np.array([_unit(dist / (self.size_m * math.sqrt(2))), _unit((bearing % (2 * math.pi)) / (2 * math.pi)),
-                         _unit((cells_ahead + 0.5) * self.res / self.size_m), _unit(h / 3)], np.float32)
+                         _unit(min(max(ahead, 0.0), self.size_m) / self.size_m), _unit(h / 3)], np.float32)
 
     # -- gym API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None:  # a seeded reset draws the same episode again (gymnasium's contract)
+        if seed is not None:  # a seeded reset draws the same episode (and sensor noise) again
             self.sampler.rng = np.random.default_rng(seed)
+            self.pose_sensor = PoseSensor.from_config(self.cfg.drone, seed)
         options = options or {}
         split = options.get("split", self.split)
         if split == "train" and "index" not in options:
@@ -246,7 +254,7 @@ class CadenceNavEnv(gym.Env):
         e.depth[1:] = e.depth[:-1].copy()
         e.depth[0] = self._perceive(e.ix, e.iy, e.heading, rho)
         e.vec[4:] = e.vec[:-4].copy()
-        e.vec[:4] = self._vec(e.ix, e.iy, e.heading, e.tx, e.ty)
+        e.vec[:4] = self._vec(e)
 
     def _obs(self) -> dict:
         return {"depth": self.episode.depth.copy(), "vec": self.episode.vec.copy()}

@@ -61,7 +61,7 @@ class KinematicDrone:
         if cfg.range_max_m < self.res + cfg.collision_threshold_m:
             raise PoseError(f"drone.range_max_m {cfg.range_max_m} must reach one step plus the collision threshold "
                             f"({self.res + cfg.collision_threshold_m} m)")
-        self.sensor = RangeSensor(scene.client, cfg.range_max_m, cfg.body_half_width_m, scene.cfg.vertical_margin_m)
+        self.sensor = RangeSensor.from_config(scene.client, cfg, scene.cfg)
         self.ix = self.iy = self.heading = -1
 
     # -- placement ----------------------------------------------------------------------

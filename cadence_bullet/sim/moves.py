@@ -11,7 +11,6 @@ the world's checksum and every drone setting the definition reads, and recompute
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,8 @@ _BATCH_POSES = 2048  # forward bundles per ray-test call (2048 x 153 rays)
 
 def moves_key(world_dir: Path, drone: DroneConfig) -> str:
     """16 hex digits naming the table: the world's checksum, the sensing settings, the version."""
-    sensing = {k: v for k, v in dataclasses.asdict(drone).items() if k != "move_magnitudes_m"}
+    # the fields free_steps reads (the world's vertical margin is in world.json)
+    sensing = {k: getattr(drone, k) for k in ("collision_threshold_m", "body_half_width_m", "range_max_m")}
     return sha256_bytes(json_bytes({"world_json_sha256": world_checksum(world_dir), "drone": sensing,
                                     "version": VERSION}))[:16]
 

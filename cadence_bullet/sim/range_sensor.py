@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cadence_bullet.config import DroneConfig, WorldConfig
 from cadence_bullet.sim.scene import ray_test
 
 DIRECTIONS = ("forward", "right", "left")
@@ -31,6 +32,12 @@ class RangeSensor:
         self.max_range_m = float(max_range_m)
         self._lat = np.linspace(-half_width_m, half_width_m, lateral_rays)
         self._vert = np.linspace(-half_height_m, half_height_m, vertical_rays) if vertical_rays > 1 else np.zeros(1)
+
+    @classmethod
+    def from_config(cls, client: int, drone: DroneConfig, world: WorldConfig) -> RangeSensor:
+        """The drone's distance sensor: ``drone.range_max_m``, bundles ``drone.body_half_width_m`` to
+        each side and ``world.vertical_margin_m`` up and down (the flight slab)."""
+        return cls(client, drone.range_max_m, drone.body_half_width_m, world.vertical_margin_m)
 
     @property
     def rays_per_direction(self) -> int:

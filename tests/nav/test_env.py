@@ -152,6 +152,12 @@ def test_live_backend_needs_a_world(nav_data):
         CadenceNavEnv(None, paths, cfg, backend="remote")
 
 
+def _episode(ix, iy, h, tx, ty):
+    from cadence_bullet.nav.env import Episode
+
+    return Episode(ix, iy, h, tx, ty, 0, "train", 0, 0, 1, np.zeros((3, 36, 64), np.uint8), np.zeros(12, np.float32))
+
+
 def test_bearing_frames(nav_data):
     """World frame (the paper): 0 along +x. Egocentric: relative to the heading, straight ahead at
     the middle of the range (0.55), a target on the left (+90 degrees) at 0.775."""
@@ -160,10 +166,34 @@ def test_bearing_frames(nav_data):
     cache, paths, cfg = nav_data
     world = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"egocentric_bearing": False}}))
     ego = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"egocentric_bearing": True}}))
-    ahead_x = (5, 5, 0, 9, 5)  # at (5, 5) facing +x (heading 0), target 4 cells along +x
-    ahead_y = (5, 5, 1, 5, 9)  # facing +y (heading 1), target along +y
-    left = (5, 5, 0, 5, 9)  # facing +x, target along +y: 90 degrees to the left
-    assert world._vec(*ahead_x)[1] == pytest.approx(0.1) and world._vec(*ahead_y)[1] == pytest.approx(0.325)
-    assert ego._vec(*ahead_x)[1] == pytest.approx(0.55) and ego._vec(*ahead_y)[1] == pytest.approx(0.55)
-    assert ego._vec(*left)[1] == pytest.approx(0.775)
-    assert world._vec(*left)[0] == ego._vec(*left)[0]  # only the bearing differs
+    ahead_x = _episode(5, 5, 0, 9, 5)  # at (5, 5) facing +x (heading 0), target 4 cells along +x
+    ahead_y = _episode(5, 5, 1, 5, 9)  # facing +y (heading 1), target along +y
+    left = _episode(5, 5, 0, 5, 9)  # facing +x, target along +y: 90 degrees to the left
+    assert world._vec(ahead_x)[1] == pytest.approx(0.1) and world._vec(ahead_y)[1] == pytest.approx(0.325)
+    assert ego._vec(ahead_x)[1] == pytest.approx(0.55) and ego._vec(ahead_y)[1] == pytest.approx(0.55)
+    assert ego._vec(left)[1] == pytest.approx(0.775)
+    assert world._vec(left)[0] == ego._vec(left)[0]  # only the bearing differs
+    # noiseless GPS/IMU: the exact distances (4 cells of 2 m to the target; 18.5 cells to the edge ahead)
+    v = world._vec(ahead_x)
+    assert v[0] == np.float32(0.1 + 0.9 * 8.0 / (48 * np.sqrt(2))) and v[2] == np.float32(0.1 + 0.9 * 37.0 / 48)
+    assert v[3] == np.float32(0.1)
+
+
+def test_gps_imu_noise_is_seeded_and_the_same_live(nav_data):
+    """With drone.gps_noise_std_m and yaw_noise_std_deg set, the pose vector is noisy, the same for
+    the same seed, and the live backend reads the same sensor as the cache."""
+    from cadence_bullet.config import apply_overrides
+
+    cache, paths, cfg = nav_data
+    noisy = apply_overrides(cfg, {"drone": {"gps_noise_std_m": 0.5, "yaw_noise_std_deg": 2.0}})
+    exact = CadenceNavEnv(cache, paths, cfg, mode="ground_truth", seed=3).reset(options={"split": "val", "index": 0})
+    a = CadenceNavEnv(cache, paths, noisy, mode="ground_truth", seed=3)
+    b = CadenceNavEnv(cache, paths, noisy, mode="ground_truth", seed=3)
+    live = CadenceNavEnv(cache, paths, noisy, mode="ground_truth", seed=3, backend="live")
+    obs = [env.reset(options={"split": "val", "index": 0})[0]["vec"] for env in (a, b, live)]
+    assert np.array_equal(obs[0], obs[1]) and np.array_equal(obs[0], obs[2])
+    assert not np.array_equal(obs[0], exact[0]["vec"]) and np.abs(obs[0] - exact[0]["vec"]).max() < 0.05
+    for _ in range(5):
+        steps = [env.step(4)[0]["vec"] for env in (a, live)]
+        assert np.array_equal(*steps)
+    live.backend.close()
