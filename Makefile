@@ -8,8 +8,13 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 PRESET ?= quick
 SEED ?= 7
-WORLD := worlds/$(PRESET)-$(SEED)
-RUNS := runs/$(PRESET)-$(SEED)
+# default folder names come from the package (cadence_bullet/folders.py), as the scripts' defaults do
+folder = $(shell $(PYTHON) -m cadence_bullet.folders $(1) $(PRESET) $(SEED))
+WORLD := $(call folder,world)
+DATASET := $(call folder,dataset)
+CACHE := $(call folder,cache)
+PATHS := $(call folder,paths)
+RUNS := $(call folder,runs)
 MODEL := $(RUNS)/mde-slim-I
 # environment steps per navigation policy; empty: the preset's dqn.total_timesteps
 NAV_STEPS ?=
@@ -27,13 +32,13 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(PY) scripts/generate_world.py --preset $(PRESET) --seed $(SEED) --out $(WORLD)
-	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out datasets/$(PRESET)-$(SEED) --workers 2
-	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out caches/$(PRESET)-$(SEED) --workers 2
-	$(PY) scripts/make_paths.py --preset $(PRESET) --world $(WORLD) --out $(WORLD)/paths
-	$(PY) scripts/train_mde.py --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out $(MODEL)
+	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out $(DATASET) --workers 2
+	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out $(CACHE) --workers 2
+	$(PY) scripts/make_paths.py --preset $(PRESET) --world $(WORLD) --out $(PATHS)
+	$(PY) scripts/train_mde.py --preset $(PRESET) --dataset $(DATASET) --out $(MODEL)
 	$(VENV)/bin/cadence mde eval --model $(MODEL)
-	$(VENV)/bin/cadence mde predict --cache caches/$(PRESET)-$(SEED) --model $(MODEL)
-	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset datasets/$(PRESET)-$(SEED) --out runs/mde-experiments-$(PRESET)
+	$(VENV)/bin/cadence mde predict --cache $(CACHE) --model $(MODEL)
+	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset $(DATASET) --out $(call folder,mde-experiments)
 	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 \
 		$(TIMESTEPS) --out $(RUNS)/ground-truth-s0
@@ -44,8 +49,8 @@ demo: $(STAMP)
 	$(PY) scripts/evaluate.py --preset $(PRESET) --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
 	$(PY) scripts/nav_report.py --preset $(PRESET) --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
 		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
-	@echo "demo done: $(WORLD)/map.png, datasets/$(PRESET)-$(SEED)/preview.png, caches/$(PRESET)-$(SEED), $(WORLD)/paths,"
-	@echo "           $(MODEL)/metrics.json, runs/mde-experiments-$(PRESET)/, runs/energy/local-cpu.md,"
+	@echo "demo done: $(WORLD)/map.png, $(DATASET)/preview.png, $(CACHE), $(PATHS),"
+	@echo "           $(MODEL)/metrics.json, $(call folder,mde-experiments)/, runs/energy/local-cpu.md,"
 	@echo "           $(RUNS)/*/test.json, $(RUNS)/adaptive-I-s0/eval_test_live.json, $(RUNS)/report/"
 
 # the numerics-sensitive tests run a second time on ATen's portable kernels (no AVX2/AVX-512), as

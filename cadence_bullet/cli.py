@@ -18,6 +18,7 @@ import math
 import sys
 from pathlib import Path
 
+from cadence_bullet import folders
 from cadence_bullet.errors import CadenceError
 
 
@@ -32,10 +33,39 @@ def _add_run_preset_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=None, help="YAML overrides of --preset")
 
 
+# Every flag that sets a config field, per subcommand: flag dest -> dotted config key. A flag left
+# out (None) keeps the preset's (or the --config file's) value.
+FLAG_KEYS: dict[str, dict[str, str]] = {
+    "collect": {"n": "collect.n_samples", "workers": "collect.workers", "split_mode": "collect.split_mode"},
+    "cache": {"workers": "cache.workers"},
+    "mde train": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
+    "mde experiments": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
+    "train": {"rhos": "nav.rhos", "timesteps": "dqn.total_timesteps"},
+}
+# keys that follow from another flag's value
+DERIVED_KEYS = {"nav.rhos": lambda rhos: {"nav.initial_rho": max(rhos)}}  # start at the largest width
+
+
+def flag_overrides(stage: str, args: argparse.Namespace) -> dict:
+    """The nested config overrides that ``stage``'s flags in ``args`` ask for."""
+    flat: dict[str, object] = {}
+    for dest, key in FLAG_KEYS.get(stage, {}).items():
+        value = getattr(args, dest, None)
+        if value is not None:
+            flat[key] = list(value) if isinstance(value, (list, tuple)) else value
+            flat.update(DERIVED_KEYS.get(key, lambda v: {})(value))
+    nested: dict = {}
+    for key, value in flat.items():
+        section, field = key.split(".")
+        nested.setdefault(section, {})[field] = value
+    return nested
+
+
 def _config(args: argparse.Namespace):
+    """(the preset, its --config file and the stage's flags applied; the seed: --seed or the preset's)."""
     from cadence_bullet.config import load_config
 
-    cfg = load_config(args.preset, args.config)
+    cfg = load_config(args.preset, args.config, flag_overrides(getattr(args, "stage_key", ""), args))
     return cfg, (cfg.seed if args.seed is None else args.seed)
 
 
@@ -43,7 +73,7 @@ def cmd_world_generate(args: argparse.Namespace) -> int:
     from cadence_bullet.world.build import generate_world
 
     cfg, seed = _config(args)
-    out = args.out or Path("worlds") / f"{cfg.name}-{seed}"
+    out = args.out or folders.world(cfg.name, seed)
     status = generate_world(cfg.world, seed, cfg.name, out, force=args.force)
     if status == "exists":
         print(f"{out}: valid world with seed {seed} already there; nothing to do")
@@ -74,18 +104,7 @@ def cmd_collect(args: argparse.Namespace) -> int:
     from cadence_bullet.data.collect import collect_rgbd
 
     cfg, seed = _config(args)
-    overrides = {}
-    if args.n is not None:
-        overrides["n_samples"] = args.n
-    if args.workers is not None:
-        overrides["workers"] = args.workers
-    if args.split_mode is not None:
-        overrides["split_mode"] = args.split_mode
-    if overrides:
-        from cadence_bullet.config import apply_overrides
-
-        cfg = apply_overrides(cfg, {"collect": overrides})
-    out = args.out or Path("datasets") / Path(args.world).name
+    out = args.out or folders.dataset(args.world)
     summary = collect_rgbd(args.world, out, cfg, seed, progress=not args.quiet)
     print(f"{out}: {summary['n_samples']} samples in {summary['n_shards']} shards "
           f"({summary['rendered']} rendered now); splits " +
@@ -94,13 +113,10 @@ def cmd_collect(args: argparse.Namespace) -> int:
 
 
 def cmd_cache(args: argparse.Namespace) -> int:
-    from cadence_bullet.config import apply_overrides
     from cadence_bullet.data.cache import build_cache
 
     cfg, _ = _config(args)
-    if args.workers is not None:
-        cfg = apply_overrides(cfg, {"cache": {"workers": args.workers}})
-    out = args.out or Path("caches") / Path(args.world).name
+    out = args.out or folders.cache(args.world)
     s = build_cache(args.world, out, cfg, progress=not args.quiet)
     print(f"{out}: {s['n_views']} views in {s['n_chunks']} chunks ({s['rendered']} rendered now), "
           f"{s['bytes'] / 1e6:.1f} MB")
@@ -111,7 +127,7 @@ def cmd_paths(args: argparse.Namespace) -> int:
     from cadence_bullet.data.paths import make_paths
 
     cfg, seed = _config(args)
-    out = args.out or Path(args.world) / "paths"
+    out = args.out or folders.paths(args.world)
     m = make_paths(args.world, out, cfg, seed)
     for split, info in m["splits"].items():
         short = f"; levels short of their share: {info['levels_short']}" if info["levels_short"] else ""
@@ -206,27 +222,13 @@ def cmd_mde_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _mde_cfg(args: argparse.Namespace):
-    from cadence_bullet.config import apply_overrides
-
-    cfg, seed = _config(args)
-    over = {}
-    if getattr(args, "alpha", None) is not None:
-        over["alpha"] = int(args.alpha)
-    if getattr(args, "rhos", None) is not None:
-        over["rhos"] = list(args.rhos)
-    if getattr(args, "epochs", None) is not None:
-        over["epochs"] = args.epochs
-    return (apply_overrides(cfg, {"mde": over}) if over else cfg), seed
-
-
 def cmd_mde_train(args: argparse.Namespace) -> int:
     import torch
 
     from cadence_bullet.perception.train import train_mde
 
     torch.set_num_threads(args.threads)
-    cfg, seed = _mde_cfg(args)
+    cfg, seed = _config(args)
     r = train_mde(args.dataset, args.out, cfg.mde, seed, progress=not args.quiet)
     print(f"{args.out}: best epoch {r['best_epoch']} of {r['epochs']}; val R2 " +
           ", ".join(f"rho {k} {v['r2']:.4f}" for k, v in r["val"].items()))
@@ -279,11 +281,11 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
     from cadence_bullet.perception.experiments import run_experiments
 
     torch.set_num_threads(args.threads)
-    cfg, seed = _mde_cfg(args)
+    cfg, seed = _config(args)
     alpha = cfg.mde.alpha
     statics = tuple(a for a in (alpha // 8, alpha // 4, alpha // 2, alpha) if a >= 8)
-    dataset = args.dataset or Path("datasets") / f"{cfg.name}-{cfg.seed}"
-    out = args.out or Path("runs") / f"mde-experiments-{cfg.name}"
+    dataset = args.dataset or folders.dataset(folders.world(cfg.name, seed))
+    out = args.out or folders.mde_experiments(cfg.name)
     run_experiments(dataset, out, cfg.mde, statics, args.epochs_each, args.images_per_epoch, args.n_test, seed)
     print((out / "finding.md").read_text().strip())
     print(f"wrote {out}/r2_curves.png, r2_table.md, depth_examples.png, results.json")
@@ -292,7 +294,7 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
 
 def _nav_inputs(args: argparse.Namespace) -> tuple[Path, Path]:
     world = Path(args.world)
-    return (args.cache or Path("caches") / world.name), (args.paths or world / "paths")
+    return (args.cache or folders.cache(world)), (args.paths or folders.paths(world))
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -317,10 +319,6 @@ def cmd_train(args: argparse.Namespace) -> int:
 
             raise ConfigError("train needs --world and --out (or --resume RUN)")
         cfg, seed = _config(args)
-        if args.rhos is not None:
-            cfg = apply_overrides(cfg, {"nav": {"rhos": list(args.rhos), "initial_rho": max(args.rhos)}})
-        if args.timesteps is not None:
-            cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
         cache, paths = _nav_inputs(args)
         r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
                          progress=not args.quiet)
@@ -411,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--workers", type=_count, default=None, help="parallel render processes")
     col.add_argument("--split-mode", choices=("random", "quadrant"), default=None)
     col.add_argument("--quiet", action="store_true", help="no progress bar")
-    col.set_defaults(func=cmd_collect)
+    col.set_defaults(func=cmd_collect, stage_key="collect")
 
     cache = sub.add_parser("cache", help="render the observation cache of a world")
     _add_config_args(cache)
@@ -419,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     cache.add_argument("--out", type=Path, default=None, help="cache folder (default caches/WORLD)")
     cache.add_argument("--workers", type=_count, default=None, help="parallel render processes")
     cache.add_argument("--quiet", action="store_true", help="no progress bar")
-    cache.set_defaults(func=cmd_cache)
+    cache.set_defaults(func=cmd_cache, stage_key="cache")
 
     paths = sub.add_parser("paths", help="sample A* episode sets by difficulty level")
     _add_config_args(paths)
@@ -452,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=_count, default=None)
     tr.add_argument("--threads", type=_count, default=2, help="torch CPU threads")
     tr.add_argument("--quiet", action="store_true")
-    tr.set_defaults(func=cmd_mde_train)
+    tr.set_defaults(func=cmd_mde_train, stage_key="mde train")
 
     ev = msub.add_parser("eval", help="metrics per width on the test split and the hold-out quadrant")
     ev.add_argument("--model", type=Path, required=True)
@@ -476,7 +474,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="training images per epoch (0: all)")
     ex.add_argument("--n-test", type=_count, default=2000, help="test images the curves are measured on")
     ex.add_argument("--threads", type=_count, default=2)
-    ex.set_defaults(func=cmd_mde_experiments)
+    ex.set_defaults(func=cmd_mde_experiments, stage_key="mde experiments")
 
     tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
     _add_config_args(tr)
@@ -492,7 +490,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="continue this run folder with its own preset and inputs (other flags but --timesteps unused)")
     tr.add_argument("--threads", type=_count, default=2)
     tr.add_argument("--quiet", action="store_true")
-    tr.set_defaults(func=cmd_train)
+    tr.set_defaults(func=cmd_train, stage_key="train")
 
     rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
     _add_run_preset_args(rp)

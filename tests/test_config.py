@@ -54,3 +54,27 @@ def test_bad_yaml_is_one_clear_error(tmp_path):
         load_config("quick", f)
     with pytest.raises(ConfigError, match="config file not found"):
         load_config("quick", tmp_path / "missing.yaml")
+
+
+def test_flags_map_to_config_keys_in_one_table():
+    from cadence_bullet.cli import FLAG_KEYS, build_parser, flag_overrides
+    from cadence_bullet.config import load_config
+
+    args = build_parser().parse_args(["train", "--preset", "tiny", "--world", "w", "--out", "r", "--rhos", "1,1/4,0",
+                                      "--timesteps", "123"])
+    over = flag_overrides(args.stage_key, args)
+    assert over == {"nav": {"rhos": [1.0, 0.25, 0.0], "initial_rho": 1.0}, "dqn": {"total_timesteps": 123}}
+    cfg = load_config("tiny", overrides=over)
+    assert cfg.nav.rhos == (1.0, 0.25, 0.0) and cfg.dqn.total_timesteps == 123
+    for stage, table in FLAG_KEYS.items():  # every key names a real config field
+        for key in table.values():
+            section, field = key.split(".")
+            assert hasattr(getattr(cfg, section), field), (stage, key)
+
+
+def test_default_folders_in_one_place(capsys):
+    from cadence_bullet import folders
+
+    assert folders.main(["paths", "quick", "7"]) == 0
+    assert capsys.readouterr().out.strip() == "worlds/quick-7/paths"
+    assert folders.main(["nothing", "quick", "7"]) == 2

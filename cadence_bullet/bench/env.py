@@ -6,10 +6,10 @@ Needs a built quick world, cache with predictions and episode sets (``make demo`
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
+from cadence_bullet import folders
 from cadence_bullet.config import get_preset
 from cadence_bullet.errors import DatasetError
 
@@ -36,7 +36,8 @@ def run(seed: int = 7, log=print) -> dict:
     from cadence_bullet.nav.env import CadenceNavEnv
 
     cfg = get_preset("quick")
-    cache, paths = Path(f"caches/quick-{seed}"), Path(f"worlds/quick-{seed}/paths")
+    world = folders.world("quick", seed)
+    cache, paths = folders.cache(world), folders.paths(world)
     if not (cache / "manifest.json").is_file() or not (paths / "manifest.json").is_file():
         raise DatasetError(f"{cache} or {paths} missing: run `make demo` first")
     out = {}

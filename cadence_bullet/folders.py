@@ -1,0 +1,53 @@
+"""Default folder names of every stage's output, relative to the working directory: the one place
+the CLI, the benchmarks and the Makefile take them from.
+
+    worlds/PRESET-SEED            generate_world         datasets/WORLD     collect_rgbd
+    caches/WORLD                  build_cache            WORLD/paths        make_paths
+    runs/WORLD/...                training runs          runs/mde-experiments-PRESET
+
+``python -m cadence_bullet.folders world quick 7`` prints one (for the Makefile).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+
+def world(preset: str, seed: int) -> Path:
+    return Path("worlds") / f"{preset}-{seed}"
+
+
+def dataset(world_dir: str | Path) -> Path:
+    return Path("datasets") / Path(world_dir).name
+
+
+def cache(world_dir: str | Path) -> Path:
+    return Path("caches") / Path(world_dir).name
+
+
+def paths(world_dir: str | Path) -> Path:
+    return Path(world_dir) / "paths"
+
+
+def runs(world_dir: str | Path) -> Path:
+    return Path("runs") / Path(world_dir).name
+
+
+def mde_experiments(preset: str) -> Path:
+    return Path("runs") / f"mde-experiments-{preset}"
+
+
+def main(argv: list[str]) -> int:
+    kinds = {"world": lambda p, s: world(p, int(s)), "dataset": lambda p, s: dataset(world(p, int(s))),
+             "cache": lambda p, s: cache(world(p, int(s))), "paths": lambda p, s: paths(world(p, int(s))),
+             "runs": lambda p, s: runs(world(p, int(s))), "mde-experiments": lambda p, s: mde_experiments(p)}
+    if len(argv) != 3 or argv[0] not in kinds:
+        print(f"usage: python -m cadence_bullet.folders {{{','.join(kinds)}}} PRESET SEED", file=sys.stderr)
+        return 2
+    print(kinds[argv[0]](argv[1], argv[2]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
