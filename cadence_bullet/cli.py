@@ -356,14 +356,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
-    from cadence_bullet.nav.dqn import DoubleDQN
+    from cadence_bullet.nav.algorithms import load_model
     from cadence_bullet.nav.evaluate import evaluate_policy
     from cadence_bullet.nav.run import load_run, run_env
 
     run = Path(args.run)
     cfg, record = load_run(run, _fallback_preset(args))
     env = run_env(record, cfg, backend=args.backend)
-    model = DoubleDQN.load(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"))
+    model = load_model(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"),
+                       record["model_class"])
     summary, records = evaluate_policy(model, env, args.split, args.n_paths)
     summary["backend"] = args.backend
     if args.backend == "live":  # the same paths on the cache: a policy should not tell the two apart

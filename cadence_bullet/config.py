@@ -29,6 +29,7 @@ DepthKind = Literal["planar", "perspective"]
 Renderer = Literal["tiny", "egl"]
 SplitMode = Literal["random", "quadrant"]
 YawMode = Literal["continuous", "headings"]
+Algorithm = Literal["double_dqn", "dqn"]
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -315,6 +316,9 @@ class NavConfig:
 class DQNConfig:
     """The double DQN and its training schedule."""
 
+    algorithm: Algorithm = "double_dqn"
+    """'double_dqn' (the paper's; with DQfD's demonstrations where demo_in_batch or
+    dqfd_pretrain_steps ask for them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
     total_timesteps: int = 100000
     """Environment steps to train for."""
     learning_rate: float = 1e-4
@@ -388,6 +392,9 @@ class DQNConfig:
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(0 <= self.level_up_success <= 1, "dqn.level_up_success must be in [0, 1]")
         _check(0 <= self.demo_in_batch < 1, "dqn.demo_in_batch must be in [0, 1)")
+        _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")
+        _check(self.algorithm == "double_dqn" or (self.demo_in_batch == 0 and self.dqfd_pretrain_steps == 0),
+               "dqn.algorithm 'dqn' has no DQfD: set dqn.demo_in_batch and dqn.dqfd_pretrain_steps to 0")
         _check(0 <= self.exploration_final_eps <= self.exploration_initial_eps <= 1,
                "dqn: 0 <= exploration_final_eps <= exploration_initial_eps <= 1")
 

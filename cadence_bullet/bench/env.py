@@ -5,6 +5,7 @@ Needs a built quick world, cache with predictions and episode sets (``make demo`
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -32,7 +33,7 @@ def _random_steps_per_s(env, seconds: float, warm_up: int) -> float:
 
 
 def run(seed: int = 7, log=print) -> dict:
-    from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
+    from cadence_bullet.nav.algorithms import make_model
     from cadence_bullet.nav.env import CadenceNavEnv
 
     cfg = get_preset("quick")
@@ -50,9 +51,9 @@ def run(seed: int = 7, log=print) -> dict:
     live.backend.close()
     out["env_steps_per_s"] = out["env_steps_per_s_adaptive"]
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0)
-    model = DoubleDQN("MultiInputPolicy", env, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
-                      policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": [128, 128, 128]},
-                      seed=0, verbose=0)
+    d = dataclasses.replace(cfg.dqn, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
+                            net_arch=(128, 128, 128), demo_paths=0)  # the plain double DQN, no warm start
+    model = make_model(env, d, seed=0)
     model.learn(1000)
     t = time.perf_counter()
     model.learn(4000, reset_num_timesteps=False)

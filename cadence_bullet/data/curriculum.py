@@ -46,6 +46,14 @@ class CurriculumSampler:
         self.episodes = 0
         self.episodes_at_unlock = 0
         self._recent: deque[bool] = deque(maxlen=self.success_window)
+        self.driven = False
+        """True when another sampler owns the schedule (``drive``): this one then only draws."""
+
+    def drive(self, unlocked: int) -> None:
+        """Hand the schedule to its owner (a trainer's sampler): set the highest unlocked level
+        (an index into the non-empty levels); from now on this sampler never levels up itself."""
+        self.driven = True
+        self.unlocked = min(max(int(unlocked), 0), len(self.levels) - 1)
 
     @property
     def level(self) -> int:
@@ -66,7 +74,7 @@ class CurriculumSampler:
         else:
             level = self.levels[int(self.rng.integers(self.unlocked))]
         self.episodes += 1
-        if self.success_threshold is None and not self.finished:
+        if self.success_threshold is None and not self.finished and not self.driven:
             since = self.episodes - self.burn_in_episodes
             if since >= 0 and since // max(1, self.level_up_episodes) + 1 > self.unlocked:
                 self._unlock()
@@ -74,7 +82,7 @@ class CurriculumSampler:
 
     def report(self, level: int, success: bool) -> None:
         """Tell the sampler how an episode of ``level`` ended (drives the success-gated schedule)."""
-        if self.success_threshold is None or self.finished or level != self.level:
+        if self.success_threshold is None or self.finished or self.driven or level != self.level:
             return
         self._recent.append(bool(success))
         if (self.episodes >= self.burn_in_episodes and len(self._recent) == self.success_window

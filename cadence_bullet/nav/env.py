@@ -324,8 +324,6 @@ class CadenceNavEnv(gym.Env):
         self.sampler.load_state_dict(state)
 
     def set_curriculum_unlocked(self, unlocked: int) -> None:
-        """Let a trainer drive the schedule: set the highest unlocked level (an index into the
+        """Let a trainer own the schedule: set the highest unlocked level (an index into the
         non-empty levels); the env's own sampler then only draws 70 / 30 or uniform."""
-        self.sampler.level_up_episodes = 1 << 62  # the trainer's schedule rules
-        self.sampler.burn_in_episodes = 1 << 62
-        self.sampler.unlocked = int(unlocked)
+        self.sampler.drive(unlocked)

@@ -15,13 +15,15 @@ from cadence_bullet.config import Preset, preset_from_dict
 from cadence_bullet.errors import ConfigError, DatasetError
 
 SCHEMA_VERSION = 2
-ALGORITHM = "double_dqn"  # SB3's DQN with the double-DQN target, DQfD's demonstrations and margin loss
 
 
 def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dict:
     """The description of a run whose training env is ``env`` (a CadenceNavEnv on the cache)."""
     b = env.backend
-    return {"schema_version": SCHEMA_VERSION, "algorithm": ALGORITHM, "mode": mode, "static_rho": static_rho,
+    from cadence_bullet.nav.algorithms import model_class
+
+    return {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
+            "model_class": model_class(cfg.dqn).__name__, "mode": mode, "static_rho": static_rho,
             "seed": seed, "preset": cfg.to_dict(),
             "cache": str(Path(b.cache.folder).resolve()), "paths": str(Path(env.paths_dir).resolve()),
             "inputs": {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
@@ -35,7 +37,7 @@ def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Prese
     """(the run's preset, its config.json).
 
     A run written before runs stored their preset (schema 1) needs ``fallback``, the preset it was
-    trained with.
+    trained with; its model class is DQfD (every run of schema 1 trained one).
 
     Raises:
         DatasetError: not a run folder, or a schema-1 run without ``fallback``.
@@ -47,6 +49,7 @@ def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Prese
         raise DatasetError(f"{path}: missing (not a training run folder)") from None
     except ValueError as e:
         raise DatasetError(f"{path}: not valid JSON ({e})") from None
+    record.setdefault("model_class", "DQfD")
     if "preset" in record:
         try:
             return preset_from_dict(record["preset"]), record

@@ -22,18 +22,17 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.fsutil import atomic_write_json
+from cadence_bullet.nav.algorithms import load_model, make_model
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
-from cadence_bullet.nav.demos import collect_demonstrations, label_policy_states, pretrain_q_network
-from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import evaluate_policy
 from cadence_bullet.nav.run import run_record
+from cadence_bullet.nav.warm_start import collect_demonstrations, warm_start
 
 
 class _Checkpoint(BaseCallback):
@@ -80,7 +79,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     validation = ValidationCallback(eval_env, out, d.val_every_episodes, d.val_paths, d.patience)
     if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
         resume_rl = (out / "checkpoint.zip").is_file()
-        model = DoubleDQN.load(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), env=env)
+        model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], env)
         reset = not resume_rl
         if resume_rl:
             if model.num_timesteps < d.total_timesteps:  # a finished run needs no buffer to be tested again
@@ -91,44 +90,17 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             validation.episodes, validation.best, validation.bad, validation.history = (
                 v["episodes"], v["best"], v["bad"], v["history"])
     else:
-        model = DoubleDQN(
-            "MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
-            learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,
-            target_update_interval=d.target_update_interval,
-            exploration_fraction=min(1.0, d.exploration_steps / d.total_timesteps),
-            exploration_initial_eps=d.exploration_initial_eps, exploration_final_eps=d.exploration_final_eps,
-            demo_fraction=d.demo_in_batch, demo_margin=d.demo_margin, demo_weight=d.demo_margin_weight,
-            seed=seed, verbose=0, tensorboard_log=str(out / "tb"),
-            policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch),
-                           "features_extractor_kwargs": {"depth_encoding": d.depth_encoding}})
+        model = make_model(env, d, seed, tensorboard_log=out / "tb")
         reset = True
         if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
-            started = time.perf_counter()
-            demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
-            acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed,
-                                     learning_rate=d.pretrain_learning_rate)
-            pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
-            obs, expert = demos.obs, demos.expert
-            for r in range(d.dagger_rounds):
-                more_obs, more_expert = label_policy_states(env, model, d.dagger_paths, seed=seed + 1 + r)
-                obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
-                expert = np.concatenate([expert, more_expert])
-                acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r,
-                                         learning_rate=d.pretrain_learning_rate)
-                pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
-            if d.dqfd_pretrain_steps > 0:
-                model.set_demonstrations(demos, seed)
-                pre["dqfd_loss"] = model.pretrain_on_demonstrations(d.dqfd_pretrain_steps, d.pretrain_learning_rate)
-            pre["seconds"] = round(time.perf_counter() - started, 1)
+            pre = warm_start(model, env, d, seed)
             timing["pretrain_s"] = pre["seconds"]
             config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
             model.save(out / "pretrained.tmp.zip")
             (out / "pretrained.tmp.zip").replace(out / "pretrained.zip")
-            if d.demo_in_batch > 0:
-                model.set_demonstrations(demos, seed)
     remaining = d.total_timesteps - model.num_timesteps
-    if remaining > 0 and model.demonstrations is None and d.demo_paths > 0 and d.demo_in_batch > 0:
+    if remaining > 0 and getattr(model, "demonstrations", False) is None and d.demo_paths > 0 and d.demo_in_batch > 0:
         # resumed: the demonstrations are rebuilt (deterministic from the seed), not saved
         model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
     if remaining > 0:
@@ -140,7 +112,8 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         save_checkpoint(out, model, schedule, validation)
         timing["rl_s"] = round(timing.get("rl_s", 0.0) + time.perf_counter() - started, 1)  # over every resume
     atomic_write_json(out / "validation.json", validation.history)
-    best = DoubleDQN.load(out / "best_model.zip", env=env) if (out / "best_model.zip").is_file() else model
+    best_zip = out / "best_model.zip"
+    best = load_model(best_zip, config["model_class"], env) if best_zip.is_file() else model
     started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
     timing["test_s"] = round(time.perf_counter() - started, 1)

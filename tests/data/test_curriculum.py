@@ -58,3 +58,14 @@ def test_state_round_trip_resumes_identically():
     b = CurriculumSampler([5] * 11, burn_in_episodes=20, level_up_episodes=15, seed=99)
     b.load_state_dict(state)
     assert [a.sample() for _ in range(100)] == [b.sample() for _ in range(100)]
+
+
+def test_a_driven_sampler_never_levels_up_itself():
+    s = CurriculumSampler([5, 5, 5], burn_in_episodes=2, level_up_episodes=2, seed=0)
+    s.drive(1)
+    for _ in range(50):
+        s.sample()
+        s.report(s.level, True)
+    assert s.unlocked == 1 and s.driven
+    s.drive(2)
+    assert s.finished

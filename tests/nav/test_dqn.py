@@ -4,14 +4,16 @@ import numpy as np
 import pytest
 import torch as th
 
+from cadence_bullet.nav.dqfd import DQfD
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 
 
 def _model(env, **kw):
-    return DoubleDQN("MultiInputPolicy", env, learning_starts=50, buffer_size=2000, batch_size=16,
-                     policy_kwargs=dict(features_extractor_class=DepthStackExtractor, net_arch=[64, 64]),
-                     seed=0, verbose=0, **kw)
+    """DQfD over the double DQN (a plain double DQN until demonstrations are attached)."""
+    return DQfD("MultiInputPolicy", env, learning_starts=50, buffer_size=2000, batch_size=16,
+                policy_kwargs=dict(features_extractor_class=DepthStackExtractor, net_arch=[64, 64]),
+                seed=0, verbose=0, **kw)
 
 
 @pytest.mark.numerics
@@ -51,7 +53,7 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
     model = _model(env, train_freq=4, target_update_interval=100)
     model.learn(total_timesteps=600)
     model.save(tmp_path / "m.zip")
-    loaded = DoubleDQN.load(tmp_path / "m.zip", env=env)
+    loaded = DQfD.load(tmp_path / "m.zip", env=env)
     obs, _ = env.reset(seed=1)
     batch = {k: th.as_tensor(v[None]) for k, v in obs.items()}
     with th.no_grad():
@@ -130,7 +132,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
 
 @pytest.mark.numerics
 def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data):
-    from cadence_bullet.nav.demos import collect_demonstrations, pretrain_q_network
+    from cadence_bullet.nav.warm_start import collect_demonstrations, pretrain_q_network
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
@@ -153,7 +155,7 @@ def test_dagger_labels_the_states_the_policy_visits(nav_data):
     """Every state the policy flies through (goal states aside) gets the optimal motions from
     there as its label: re-derived here from the planner for each labelled observation."""
     from cadence_bullet.data.planning import Planner
-    from cadence_bullet.nav.demos import label_policy_states
+    from cadence_bullet.nav.warm_start import label_policy_states
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
@@ -186,7 +188,7 @@ def test_all_optimal_expert_sets_hold_every_shortest_first_action(nav_data):
     A* itself), every other action a longer one; in adaptive mode every width of an expert motion
     is expert."""
     from cadence_bullet.data.planning import Planner
-    from cadence_bullet.nav.demos import collect_demonstrations
+    from cadence_bullet.nav.warm_start import collect_demonstrations
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
@@ -214,7 +216,8 @@ def test_all_optimal_expert_sets_hold_every_shortest_first_action(nav_data):
 
 
 def test_large_margin_loss_and_expert_cross_entropy():
-    from cadence_bullet.nav.demos import expert_cross_entropy, large_margin_loss
+    from cadence_bullet.nav.dqfd import large_margin_loss
+    from cadence_bullet.nav.warm_start import expert_cross_entropy
 
     q = th.tensor([[1.0, 0.5, 0.0], [0.0, 2.0, 1.5]])
     expert = th.tensor([[True, False, False], [False, False, True]])
@@ -234,7 +237,7 @@ def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
     learning rate is back. Ground-truth depth keeps the returns small (no energy term of hundreds
     of mJ a step), so the margin term is not drowned by the TD term's climb to the value scale;
     over 400 steps accuracy reaches 0.70-0.73 from 0.22 with ATEN's default and AVX2 kernels."""
-    from cadence_bullet.nav.demos import collect_demonstrations
+    from cadence_bullet.nav.warm_start import collect_demonstrations
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="ground_truth")
@@ -259,7 +262,7 @@ def test_dqfd_pretraining_phase_fits_the_demonstrations(nav_data):
 
 @pytest.mark.numerics
 def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tmp_path):
-    from cadence_bullet.nav.demos import collect_demonstrations
+    from cadence_bullet.nav.warm_start import collect_demonstrations
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
@@ -275,7 +278,7 @@ def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tm
     model.learn(total_timesteps=2000, reset_num_timesteps=False)
     assert model.logger.name_to_value["train/margin_loss"] < first
     model.save(tmp_path / "m.zip")
-    loaded = DoubleDQN.load(tmp_path / "m.zip", env=env)
+    loaded = DQfD.load(tmp_path / "m.zip", env=env)
     assert loaded.demonstrations is None and loaded.demo_fraction == 0.5  # the set is not in the zip
 
 
@@ -336,3 +339,25 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
+
+
+def test_the_algorithm_switch_builds_each_variant(nav_data):
+    """dqn.algorithm picks the class in one place; 'dqn' is SB3's own (max target), refused with DQfD."""
+    import dataclasses
+
+    from stable_baselines3 import DQN
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.nav.algorithms import make_model
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    assert type(make_model(env, cfg.dqn)) is DQfD  # tiny: a warm start and DQfD's share of every batch
+    assert type(make_model(env, dataclasses.replace(cfg.dqn, demo_paths=0))) is DoubleDQN
+    plain = apply_overrides(cfg.dqn, {"algorithm": "dqn", "demo_in_batch": 0.0, "dqfd_pretrain_steps": 0})
+    model = make_model(env, plain)
+    assert type(model) is DQN and isinstance(model, DQN) and not isinstance(model, DoubleDQN)
+    model.learn(150)
+    with pytest.raises(ConfigError, match="has no DQfD"):
+        apply_overrides(cfg.dqn, {"algorithm": "dqn"})

@@ -1,6 +1,7 @@
-"""A* demonstrations: replay optimal paths in the env to get expert transitions, pre-train the
-Q-network as a classifier on them, and keep them as DQfD's permanent demonstration set
-(Hester et al. 2018; the warm start of the reference calibration).
+"""The warm start before RL: A* demonstrations (optimal paths replayed in the env as expert
+transitions), the Q-network pre-trained as a classifier on them, DAgger rounds labelled by the
+planner, and DQfD's pre-training phase; the demonstrations then stay as DQfD's permanent set
+(Hester et al. 2018; the warm start of the reference calibration). ``warm_start`` runs it all.
 
 Every optimal motion of a state counts as expert (from a backward search of the target's goal
 disk), not only the one A* happened to take. In adaptive mode the width of each demonstration
@@ -109,15 +110,6 @@ def expert_cross_entropy(q: th.Tensor, expert: th.Tensor) -> th.Tensor:
     return (th.logsumexp(q, 1) - th.logsumexp(q.masked_fill(~expert, float("-inf")), 1)).mean()
 
 
-def large_margin_loss(q: th.Tensor, expert: th.Tensor, margin: float) -> th.Tensor:
-    """DQfD's supervised loss max_a [Q(s, a) + l(a)] - max_{a expert} Q(s, a), l = margin for
-    non-expert actions and 0 for expert ones; the mean over the batch (0 once every expert action
-    leads every other by the margin)."""
-    best_any = (q + margin * (~expert).float()).max(1).values
-    best_expert = q.masked_fill(~expert, float("-inf")).max(1).values
-    return (best_any - best_expert).mean()
-
-
 @contextmanager
 def learning_rate_of(optimizer, learning_rate: float | None):
     """Run the block at ``learning_rate`` (None: unchanged), then restore each group's own rate."""
@@ -161,3 +153,37 @@ def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, ba
     model.q_net_target.load_state_dict(model.q_net.state_dict())
     policy.set_training_mode(False)
     return acc
+
+
+def warm_start(model, env: CadenceNavEnv, d, seed: int = 0) -> dict:
+    """The whole warm start of ``dqn`` settings ``d`` on ``model`` before any RL: pre-train as a
+    classifier on ``d.demo_paths`` A* demonstrations, then ``d.dagger_rounds`` DAgger rounds, then
+    (DQfD) ``d.dqfd_pretrain_steps`` of DQfD's pre-training phase; with ``d.demo_in_batch`` > 0 the
+    demonstrations stay attached as DQfD's permanent set.
+
+    Returns:
+        what it measured: transitions, classifier accuracy, per DAgger round the states and
+        accuracy, DQfD's loss, and the wall seconds.
+    """
+    import time
+
+    started = time.perf_counter()
+    demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
+    acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed,
+                             learning_rate=d.pretrain_learning_rate)
+    pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
+    obs, expert = demos.obs, demos.expert
+    for r in range(d.dagger_rounds):
+        more_obs, more_expert = label_policy_states(env, model, d.dagger_paths, seed=seed + 1 + r)
+        obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
+        expert = np.concatenate([expert, more_expert])
+        acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r,
+                                 learning_rate=d.pretrain_learning_rate)
+        pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
+    if d.dqfd_pretrain_steps > 0:
+        model.set_demonstrations(demos, seed)
+        pre["dqfd_loss"] = model.pretrain_on_demonstrations(d.dqfd_pretrain_steps, d.pretrain_learning_rate)
+    pre["seconds"] = round(time.perf_counter() - started, 1)
+    if d.demo_in_batch > 0 and hasattr(model, "set_demonstrations"):
+        model.set_demonstrations(demos, seed)
+    return pre
