@@ -46,8 +46,8 @@ demo: $(STAMP)
 		$(TIMESTEPS) --out $(RUNS)/static-1-s0
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode adaptive --rhos 1,0.5,0.25,0.125,0 \
 		--seed 0 $(TIMESTEPS) --out $(RUNS)/adaptive-I-s0
-	$(PY) scripts/evaluate.py --preset $(PRESET) --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
-	$(PY) scripts/nav_report.py --preset $(PRESET) --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
+	$(PY) scripts/evaluate.py --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
+	$(PY) scripts/nav_report.py --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
 		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
 	@echo "demo done: $(WORLD)/map.png, $(DATASET)/preview.png, $(CACHE), $(PATHS),"
 	@echo "           $(MODEL)/metrics.json, $(call folder,mde-experiments)/, runs/energy/local-cpu.md,"
