@@ -187,6 +187,16 @@ class Cache:
         self.n = self.chunk.shape[0]
         self._maps: dict[str, list] = {}
 
+    def register_predictions(self, model_sha: str, info: dict) -> None:
+        """Record a depth network's predictions, already written beside every chunk, in the
+        manifest (and as the latest); the arrays are listed in ``info["arrays"]``."""
+        manifest = json.loads((self.folder / "manifest.json").read_text())
+        manifest["predictions"][model_sha] = info
+        manifest["latest_predictions"] = model_sha
+        manifest["arrays"] = sorted(set(manifest["arrays"]) | set(info["arrays"]))
+        atomic_write_json(self.folder / "manifest.json", manifest)
+        self.manifest = manifest
+
     def array(self, name: str) -> list[np.ndarray]:
         """The memory-mapped chunk arrays of ``name`` ('rgb', 'depth', or a prediction)."""
         if name not in self._maps:

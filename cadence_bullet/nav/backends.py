@@ -1,9 +1,14 @@
 """Where the navigation env's motion and depth maps come from.
 
-Both backends answer the same two questions, on the flight grid:
+Both backends answer the same questions, on the flight grid: the perception seam of the env,
+which itself keeps only the task (reward, time limit, the FIFO, where episodes come from).
 
 - ``move(ix, iy, heading, action)`` -> (ix, iy, heading, stopped_by): one motion action with the
   drone's collision avoidance;
+- ``perceive(ix, iy, heading, rho)`` -> (policy_height_px, policy_width_px) uint8 metres in
+  [1, 255]: what the policy sees at width rho (zeros at rho = 0: no image);
+- ``cost(rho)`` -> (energy mJ, latency ms, image acquired) of perceiving at width rho, from the
+  configured energy profile (nothing for the rendered depth);
 - ``depth_cm(ix, iy, heading, rho)`` -> (H, W) uint16 centimetres at the camera's resolution: the
   rendered depth (``ground_truth``) or the depth network's prediction at width rho.
 
@@ -19,7 +24,6 @@ Each backend names its world (``world_sha256``, the checksum of world.json) and 
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -28,11 +32,49 @@ from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.perception.predict import pred_array, predict_views
-from cadence_bullet.world.grid import Grid, depth_to_cm
+from cadence_bullet.world.grid import Grid, cm_to_depth, depth_to_cm
 from cadence_bullet.world.motion import HEADINGS_DEG
 
 
-class CacheBackend:
+def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
+    """(N, H, W) uint16 centimetres at the camera's resolution -> (N, height_px, width_px) uint8
+    metres clipped to [1, 255], by block means (the camera's resolution is a multiple of the
+    policy's)."""
+    cm = np.asarray(depth_cm, np.float32)
+    n, h, w = cm.shape
+    if (h, w) != (height_px, width_px):
+        cm = cm.reshape(n, height_px, h // height_px, width_px, w // width_px).mean(axis=(2, 4))
+    return np.clip(cm_to_depth(cm), 1.0, 255.0).astype(np.uint8)
+
+
+class _Perception:
+    """``perceive`` and ``cost`` over a backend's ``depth_cm`` (see the module docstring)."""
+
+    def _init_perception(self, cfg: Preset, ground_truth: bool) -> None:
+        from cadence_bullet.energy.profile import load_profile
+
+        self.policy_hw = (cfg.nav.policy_height_px, cfg.nav.policy_width_px)
+        self.profile = load_profile(cfg.energy.profile)
+        self._costs: dict[float, tuple[float, float, bool]] = {}
+
+    def cost(self, rho: float) -> tuple[float, float, bool]:
+        """(energy mJ, latency ms, image acquired) of perceiving at width rho (looked up once)."""
+        if rho not in self._costs:
+            if self.ground_truth:
+                self._costs[rho] = (0.0, 0.0, True)  # the rendered depth: no network runs
+            else:
+                c = self.profile.cost(self.alpha, rho)
+                self._costs[rho] = ((c.energy_mJ or 0.0), c.latency_ms, c.acquired)
+        return self._costs[rho]
+
+    def perceive(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:
+        """(H, W) uint8 metres at the policy resolution; zeros at rho = 0 (no image)."""
+        if rho == 0:
+            return np.zeros(self.policy_hw, np.uint8)
+        return policy_depth(self.depth_cm(ix, iy, heading, rho)[None], *self.policy_hw)[0]
+
+
+class CacheBackend(_Perception):
     """Args:
         cache_dir: observation cache (with the model's predictions unless ``ground_truth``).
         cfg: the preset (drone moves).
@@ -69,6 +111,8 @@ class CacheBackend:
                               "(run cadence mde predict first)")
         else:
             self.alpha = preds[self.model_sha]["alpha"]
+        self._init_perception(cfg, ground_truth)
+        self._maps: dict[tuple[int, float], np.ndarray] = {}
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:
         ix, iy, heading, _, stopped = self.motion.step(ix, iy, heading, action)
@@ -81,8 +125,17 @@ class CacheBackend:
         k, r = self.cache.locate(ix, iy, heading)
         return self.cache.array(self.array_name(rho))[k][r]
 
+    def perceive(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:
+        """As the base class; whole chunks are converted to the policy resolution once (the fast path)."""
+        if rho == 0:
+            return np.zeros(self.policy_hw, np.uint8)
+        k, r = self.cache.locate(ix, iy, heading)
+        if (k, rho) not in self._maps:
+            self._maps[(k, rho)] = policy_depth(self.cache.array(self.array_name(rho))[k], *self.policy_hw)
+        return self._maps[(k, rho)][r]
 
-class LiveBackend:
+
+class LiveBackend(_Perception):
     """Args:
         world_dir: the world (loaded into a new PyBullet DIRECT client, with collision bodies).
         cfg: the preset (camera, drone).
@@ -116,10 +169,11 @@ class LiveBackend:
         else:
             if model_dir is None:
                 raise ConfigError("the live backend needs model_dir (the depth network) outside ground_truth mode")
-            from cadence_bullet.perception.train import load_model
+            from cadence_bullet.perception.train import load_model, model_spec
 
             self.net = load_model(model_dir)
-            self.alpha = json.loads((Path(model_dir) / "config.json").read_text())["network"]["alpha"]
+            self.alpha = model_spec(model_dir).alpha
+        self._init_perception(cfg, ground_truth)
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:
         self.drone.place(ix, iy, heading)

@@ -44,26 +44,13 @@ from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import load_path_sets
-from cadence_bullet.energy.profile import load_profile
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
 from cadence_bullet.sim.pose_sensor import PoseSensor
-from cadence_bullet.world.grid import cm_to_depth
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
 
 MODES = ("adaptive", "static", "ground_truth")
 BACKENDS = ("cache", "live")
-
-
-def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
-    """(N, H, W) uint16 centimetres at the camera's resolution -> (N, height_px, width_px) uint8
-    metres clipped to [1, 255], by block means (the camera's resolution is a multiple of the
-    policy's)."""
-    cm = np.asarray(depth_cm, np.float32)
-    n, h, w = cm.shape
-    if (h, w) != (height_px, width_px):
-        cm = cm.reshape(n, height_px, h // height_px, width_px, w // width_px).mean(axis=(2, 4))
-    return np.clip(cm_to_depth(cm), 1.0, 255.0).astype(np.uint8)
 
 
 def _unit(v: float) -> float:
@@ -150,7 +137,6 @@ class CadenceNavEnv(gym.Env):
         if req.get("moves") != self.backend.moves_key:
             raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
                                f"{req.get('moves')} vs {self.backend.moves_key}); rerun scripts/make_paths.py")
-        self.profile = load_profile(cfg.energy.profile)
         self.alpha = self.backend.alpha
         if mode == "adaptive":
             self.rhos = tuple(float(r) for r in self.nav.rhos)
@@ -171,37 +157,6 @@ class CadenceNavEnv(gym.Env):
         self.episode: Episode | None = None
         self._planner = None
         self._cost_to_go: tuple | None = None
-        self._maps: dict[tuple[int, float], np.ndarray] = {}
-        self._costs: dict[float, tuple[float, float, bool]] = {}
-
-    # -- perception -----------------------------------------------------------------------
-    def _policy_chunk(self, k: int, rho: float) -> np.ndarray:
-        """(count, H, W) uint8 metres at the policy resolution for one cache chunk, built once."""
-        key = (k, rho)
-        if key not in self._maps:
-            self._maps[key] = policy_depth(self.backend.cache.array(self.backend.array_name(rho))[k],
-                                           self.nav.policy_height_px, self.nav.policy_width_px)
-        return self._maps[key]
-
-    def _perceive(self, ix: int, iy: int, h: int, rho: float) -> np.ndarray:
-        """(H, W) uint8 metres at the policy resolution; zeros at rho = 0 (no image)."""
-        if rho == 0:
-            return np.zeros((self.nav.policy_height_px, self.nav.policy_width_px), np.uint8)
-        if isinstance(self.backend, CacheBackend):  # whole chunks converted at once: the fast path
-            k, r = self.backend.cache.locate(ix, iy, h)
-            return self._policy_chunk(k, rho)[r]
-        cm = self.backend.depth_cm(ix, iy, h, rho)
-        return policy_depth(cm[None], self.nav.policy_height_px, self.nav.policy_width_px)[0]
-
-    def _energy(self, rho: float) -> tuple[float, float, bool]:
-        """(energy mJ, latency ms, image acquired) of perceiving at width rho (looked up once)."""
-        if rho not in self._costs:
-            if self.mode == "ground_truth":
-                self._costs[rho] = (0.0, 0.0, True)  # the rendered depth: no network runs
-            else:
-                c = self.profile.cost(self.alpha, rho)
-                self._costs[rho] = ((c.energy_mJ or 0.0), c.latency_ms, c.acquired)
-        return self._costs[rho]
 
     def _vec(self, e: Episode) -> np.ndarray:
         """(4,) float32 of the module docstring, from the GPS/IMU reading of the drone's pose (exact
@@ -247,12 +202,12 @@ class CadenceNavEnv(gym.Env):
                                np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
                                np.zeros(4 * t, np.float32))
         self._push(rho)
-        return self._obs(), self._info(rho, *self._energy(rho), False)
+        return self._obs(), self._info(rho, *self.backend.cost(rho), False)
 
     def _push(self, rho: float) -> None:
         e = self.episode
         e.depth[1:] = e.depth[:-1].copy()
-        e.depth[0] = self._perceive(e.ix, e.iy, e.heading, rho)
+        e.depth[0] = self.backend.perceive(e.ix, e.iy, e.heading, rho)
         e.vec[4:] = e.vec[:-4].copy()
         e.vec[:4] = self._vec(e)
 
@@ -300,7 +255,7 @@ class CadenceNavEnv(gym.Env):
         motion, rho = self.decode(action)
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
         e.steps += 1
-        energy, latency, acquired = self._energy(rho)
+        energy, latency, acquired = self.backend.cost(rho)
         self._push(rho)
         d = math.hypot((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res)
         nav = self.nav

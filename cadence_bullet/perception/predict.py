@@ -14,7 +14,7 @@ import torch
 from cadence_bullet.data.cache import Cache, chunk_name
 from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
-from cadence_bullet.perception.train import load_model
+from cadence_bullet.perception.train import load_model, model_checksum, model_spec
 from cadence_bullet.world.grid import depth_to_cm
 
 
@@ -49,7 +49,7 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
 
     cache = Cache(cache_dir)
     net = load_model(model_dir)
-    model_sha = sha256_file(Path(model_dir) / "best.safetensors")[:16]
+    model_sha = model_checksum(model_dir)
     names = [pred_array(model_sha, r) for r in net.rhos]
     chunk_dir = cache.folder / "chunks"
     remove_stale_temp_files(chunk_dir)
@@ -67,11 +67,8 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
             sums[n] = sha256_bytes(data)
         atomic_write_json(side, {"count": entry["count"], "sha256": sums})  # written last: the chunk is done
         done += 1
-    info = {"model": str(model_dir), "model_sha256_16": model_sha, "rhos": list(net.rhos), "arrays": names,
-            "alpha": net.alpha, "unit": "cm"}
-    manifest = json.loads((cache.folder / "manifest.json").read_text())
-    manifest["predictions"][model_sha] = info
-    manifest["latest_predictions"] = model_sha
-    manifest["arrays"] = sorted(set(manifest["arrays"]) | set(names))
-    atomic_write_json(cache.folder / "manifest.json", manifest)
+    spec = model_spec(model_dir)
+    info = {"model": str(Path(model_dir).resolve()), "model_sha256_16": model_sha, "rhos": list(spec.rhos),
+            "arrays": names, "alpha": spec.alpha, "unit": "cm"}
+    cache.register_predictions(model_sha, info)
     return {**info, "chunks_predicted_now": done}

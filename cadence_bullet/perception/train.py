@@ -18,6 +18,7 @@ import dataclasses
 import io
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,7 @@ from torch.utils.data import DataLoader
 
 from cadence_bullet.config import MDEConfig
 from cadence_bullet.errors import DatasetError
-from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet
 
@@ -193,17 +194,50 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     return {"best_epoch": state["best_epoch"], "epochs": state["epoch"], "val": best["val"]}
 
 
+@dataclass(frozen=True)
+class ModelSpec:
+    """What a model folder holds: the network's alpha, its widths (largest first), the depth range
+    (metres) and the image size it was trained on (pixels)."""
+
+    alpha: int
+    rhos: tuple[float, ...]
+    max_depth_m: float
+    height_px: int
+    width_px: int
+
+
+def model_spec(folder: str | Path) -> ModelSpec:
+    """The spec of a trained model folder, from its config.json; DatasetError where it is missing
+    or malformed."""
+    path = Path(folder) / "config.json"
+    try:
+        c = json.loads(path.read_text())
+        net, image = c["network"], c["image"]
+        return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
+                         int(image["height_px"]), int(image["width_px"]))
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing (train the model first)") from None
+    except (ValueError, KeyError, TypeError) as e:
+        raise DatasetError(f"{path}: malformed ({type(e).__name__}: {e})") from None
+
+
+def model_checksum(folder: str | Path) -> str:
+    """16 hex digits of the sha256 of the model's best weights: the name its predictions go by."""
+    weights = Path(folder) / "best.safetensors"
+    if not weights.is_file():
+        raise DatasetError(f"{weights}: missing (training has not finished an epoch)")
+    return sha256_file(weights)[:16]
+
+
 def load_model(folder: str | Path) -> SlimmableDepthNet:
     """The best checkpoint of a trained model folder (safetensors + config.json)."""
     from safetensors.torch import load_file
 
     folder = Path(folder)
+    spec = model_spec(folder)
     try:
-        cfg = json.loads((folder / "config.json").read_text())["network"]
-        net = SlimmableDepthNet(cfg["alpha"], tuple(cfg["rhos"]), cfg["max_depth"])
-    except FileNotFoundError:
-        raise DatasetError(f"{folder / 'config.json'}: missing (train the model first)") from None
-    except (ValueError, KeyError, TypeError) as e:
+        net = SlimmableDepthNet(spec.alpha, spec.rhos, spec.max_depth_m)
+    except (ValueError, TypeError) as e:
         raise DatasetError(f"{folder / 'config.json'}: malformed ({type(e).__name__}: {e})") from None
     weights = folder / "best.safetensors"
     if not weights.is_file():
