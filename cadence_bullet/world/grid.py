@@ -19,6 +19,13 @@ from cadence_bullet.config import WorldConfig
 
 QUADRANTS = ("NE", "NW", "SW", "SE")
 HOLDOUT_QUADRANT = "NW"
+QUADRANT_SIGNS = {"NE": (1, 1), "NW": (-1, 1), "SW": (-1, -1), "SE": (1, -1)}
+"""(sign of x, sign of y) inside each quadrant."""
+
+
+def quadrant_name(x: float, y: float) -> str:
+    """The name of the quadrant a point lies in."""
+    return QUADRANTS[int(quadrant_of(x, y))]
 
 
 def quadrant_of(x, y) -> np.ndarray:

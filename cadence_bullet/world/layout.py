@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cadence_bullet.config import WorldConfig
+from cadence_bullet.world.grid import QUADRANT_SIGNS, QUADRANTS, quadrant_name
 
 WALL_MATERIALS = ("brick_red", "brick_brown", "siding_white", "siding_blue", "siding_yellow",
                   "siding_grey", "stucco_beige")
@@ -206,12 +207,6 @@ def _density_field(rng: np.random.Generator, half: float):
     return f
 
 
-def _quadrant(x: float, y: float) -> str:
-    if x >= 0:
-        return "NE" if y >= 0 else "SE"
-    return "NW" if y >= 0 else "SW"
-
-
 def generate_objects(cfg: WorldConfig, seed: int) -> list[dict]:
     """Lay out the neighbourhood for ``cfg`` under ``seed``; returns world.json's object list."""
     rng = np.random.default_rng(seed)
@@ -235,8 +230,8 @@ def generate_objects(cfg: WorldConfig, seed: int) -> list[dict]:
         else:
             kinds.append("dense" if rng.random() < density(blk.cx, blk.cy) else "suburban")
     # every quadrant holds houses: turn its largest block into housing if none is
-    for q in ("NE", "NW", "SW", "SE"):
-        idx = [i for i, blk in enumerate(blocks) if _quadrant(blk.cx, blk.cy) == q]
+    for q in QUADRANTS:
+        idx = [i for i, blk in enumerate(blocks) if quadrant_name(blk.cx, blk.cy) == q]
         if idx and not any(kinds[i] in ("dense", "suburban") for i in idx):
             big = max(idx, key=lambda i: blocks[i].w * blocks[i].h)
             kinds[big] = "suburban"
@@ -244,7 +239,7 @@ def generate_objects(cfg: WorldConfig, seed: int) -> list[dict]:
     if cfg.park_fraction > 0 and "park" not in kinds:
         cand = [i for i, k in enumerate(kinds) if k in ("dense", "suburban")
                 and sum(kinds[j] in ("dense", "suburban") for j in range(len(kinds))
-                        if _quadrant(blocks[j].cx, blocks[j].cy) == _quadrant(blocks[i].cx, blocks[i].cy)) > 1]
+                        if quadrant_name(blocks[j].cx, blocks[j].cy) == quadrant_name(blocks[i].cx, blocks[i].cy)) > 1]
         if cand:
             kinds[int(rng.choice(cand))] = "park"
 
@@ -270,10 +265,9 @@ def generate_objects(cfg: WorldConfig, seed: int) -> list[dict]:
 
 def _ensure_trees_everywhere(b: _Builder) -> None:
     """Every quadrant holds at least three trees (small maps may otherwise have none in one)."""
-    for q in ("NE", "NW", "SW", "SE"):
-        have = sum(1 for o in b.objects if o["kind"] == "tree" and _quadrant(o["pose"]["x"], o["pose"]["y"]) == q)
-        sx = 1.0 if q in ("NE", "SE") else -1.0
-        sy = 1.0 if q in ("NE", "NW") else -1.0
+    for q in QUADRANTS:
+        have = sum(1 for o in b.objects if o["kind"] == "tree" and quadrant_name(o["pose"]["x"], o["pose"]["y"]) == q)
+        sx, sy = (float(v) for v in QUADRANT_SIGNS[q])
         for _ in range(400):
             if have >= 3:
                 break

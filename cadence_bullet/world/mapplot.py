@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.patches import Circle, Patch, Rectangle
 
 from cadence_bullet.plotting import plt, png_bytes
+from cadence_bullet.world.grid import HOLDOUT_QUADRANT, QUADRANT_SIGNS
 
 KIND_COLOURS = {
     "road": "#4d4d52", "sidewalk": "#b8b5ad", "marking": "#f2f2e6", "driveway": "#c9c6be",
@@ -51,9 +52,10 @@ def render_map(world: dict, grids: dict[str, np.ndarray]) -> bytes:
     # quadrants: lines through the origin, the hold-out (top-left) hatched
     ax.axhline(0, color="white", lw=1.5, ls="--", zorder=6)
     ax.axvline(0, color="white", lw=1.5, ls="--", zorder=6)
-    ax.add_patch(Rectangle((b["x_min"], 0), -b["x_min"], b["y_max"], fc="none", ec="#ffd400", lw=2.5,
+    hx, hy = QUADRANT_SIGNS[HOLDOUT_QUADRANT]
+    ax.add_patch(Rectangle((0, 0), hx * b["x_max"], hy * b["y_max"], fc="none", ec="#ffd400", lw=2.5,
                            hatch="//", zorder=6, alpha=0.6))
-    for q, (sx, sy) in {"NE": (1, 1), "NW": (-1, 1), "SW": (-1, -1), "SE": (1, -1)}.items():
+    for q, (sx, sy) in QUADRANT_SIGNS.items():
         split = world["quadrants"][q]["split"]
         ax.text(sx * size / 4, sy * size / 4, f"{q}\n{split}", ha="center", va="center", fontsize=13,
                 weight="bold", color="#ffd400" if split == "holdout" else "white", zorder=7,
