@@ -181,42 +181,13 @@ _count = _int_at_least(1)
 
 
 def cmd_mde_bench(args: argparse.Namespace) -> int:
-    import json
-    import platform
+    from cadence_bullet.energy.benchmark import markdown_table, run_benchmark
 
-    import torch
-
-    from cadence_bullet.energy.benchmark import benchmark, benchmark_images, find_power_meter, markdown_table, plot_png
-    from cadence_bullet.energy.profile import SHIPPED
-    from cadence_bullet.errors import ConfigError
-    from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
-    from cadence_bullet.perception.network import SlimmableDepthNet
-
-    if args.device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(f"--device {args.device}: no CUDA device on this machine")
-    torch.manual_seed(0)
-    if args.sizes:
-        nets = [(SlimmableDepthNet(_alpha(a), (1.0,)), 1.0) for a in args.sizes]
-    else:
-        net = SlimmableDepthNet(_alpha(args.alpha), tuple(args.rhos))
-        nets = [(net, r) for r in args.rhos]
-    h, w = args.height, args.width
-    images = benchmark_images(args.dataset, args.images, h, w)
-    meter, note = find_power_meter(args.device)
-    print(f"power: {note}")
-    results = benchmark(nets, images, args.device, args.warmup, args.repeats, meter=meter)
-    name = torch.cuda.get_device_name(0) if args.device.startswith("cuda") else (
-        f"{platform.processor() or platform.machine()} CPU, {torch.get_num_threads()} threads")
-    method = (f"batch 1, {w}x{h} RGB, {len(images)} images, {args.warmup} warm-up passes per network, "
-              f"{args.repeats} repeats in randomised order; latency median and p90 per size")
-    from cadence_bullet.energy.benchmark import profile_dict
-
-    prof = profile_dict(results, name, note, method)
+    sizes = tuple(_alpha(a) for a in args.sizes) if args.sizes else None
+    alpha = _alpha(args.alpha) if not sizes else 0
+    prof = run_benchmark(args.out, alpha, tuple(args.rhos), sizes, args.device, args.dataset, args.images,
+                         args.height, args.width, args.warmup, args.repeats)
     out = Path(args.out)
-    atomic_write_json(out, prof)
-    atomic_write_bytes(out.with_suffix(".md"), markdown_table(prof).encode())
-    ref = json.loads((SHIPPED / "jetson-orin-nano.json").read_text())
-    atomic_write_bytes(out.with_suffix(".png"), plot_png(prof, ref))
     print(markdown_table(prof))
     print(f"wrote {out}, {out.with_suffix('.md')}, {out.with_suffix('.png')}")
     return 0
@@ -236,24 +207,12 @@ def cmd_mde_train(args: argparse.Namespace) -> int:
 
 
 def cmd_mde_eval(args: argparse.Namespace) -> int:
-    import json
-
     import torch
 
-    from cadence_bullet.data.dataset import RGBDDataset
-    from cadence_bullet.fsutil import atomic_write_json
-    from cadence_bullet.perception.train import evaluate, load_model
+    from cadence_bullet.perception.train import evaluate_model
 
     torch.set_num_threads(args.threads)
-    net = load_model(args.model)
-    ds = RGBDDataset(args.dataset or json.loads((Path(args.model) / "config.json").read_text())["dataset"]["dir"],
-                     "test")
-    from cadence_bullet.world.grid import in_holdout
-
-    holdout = lambda pose: in_holdout(pose[:, 0], pose[:, 1])  # noqa: E731 (pose: (N, 5) x, y, z, yaw, pitch)
-    metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
-               "dataset": str(ds.folder), "n_test": len(ds)}
-    atomic_write_json(Path(args.model) / "metrics.json", metrics)
+    metrics = evaluate_model(args.model, args.dataset)
     for split in ("test", "holdout_quadrant"):
         for rho, m in metrics[split].items():
             print(f"{split:16s} rho {rho:>6s}: R2 {m['r2']:.4f}  R2 w/o sky {m['r2_no_sky']:.4f}  "
@@ -282,11 +241,9 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     cfg, seed = _config(args)
-    alpha = cfg.mde.alpha
-    statics = tuple(a for a in (alpha // 8, alpha // 4, alpha // 2, alpha) if a >= 8)
     dataset = args.dataset or folders.dataset(folders.world(cfg.name, seed))
     out = args.out or folders.mde_experiments(cfg.name)
-    run_experiments(dataset, out, cfg.mde, statics, args.epochs_each, args.images_per_epoch, args.n_test, seed)
+    run_experiments(dataset, out, cfg.mde, None, args.epochs_each, args.images_per_epoch, args.n_test, seed)
     print((out / "finding.md").read_text().strip())
     print(f"wrote {out}/r2_curves.png, r2_table.md, depth_examples.png, results.json")
     return 0
@@ -353,27 +310,9 @@ def _fallback_preset(args: argparse.Namespace):
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
-    import numpy as np
+    from cadence_bullet.nav.run import evaluate_run
 
-    from cadence_bullet.fsutil import atomic_write_json
-    from cadence_bullet.nav.algorithms import load_model
-    from cadence_bullet.nav.evaluate import evaluate_policy
-    from cadence_bullet.nav.run import load_run, run_env
-
-    run = Path(args.run)
-    cfg, record = load_run(run, _fallback_preset(args))
-    env = run_env(record, cfg, backend=args.backend)
-    model = load_model(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"),
-                       record["model_class"])
-    summary, records = evaluate_policy(model, env, args.split, args.n_paths)
-    summary["backend"] = args.backend
-    if args.backend == "live":  # the same paths on the cache: a policy should not tell the two apart
-        _, on_cache = evaluate_policy(model, run_env(record, cfg), args.split, args.n_paths)
-        same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]
-        summary["same_actions_as_cache"] = float(np.mean(same))
-        summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
-    suffix = "" if args.backend == "cache" else f"_{args.backend}"
-    atomic_write_json(run / f"eval_{args.split}{suffix}.json", {"summary": summary, "paths": records})
+    summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args))
     print(json.dumps(summary, indent=1))
     return 0
 

@@ -197,3 +197,45 @@ def benchmark_images(dataset: str | Path | None, n: int, height: int, width: int
     out = [cv2.resize(draw_texture(names[int(rng.integers(len(names)))], 128, seed + i), (width, height))
            for i in range(n)]
     return np.stack(out)
+
+
+def run_benchmark(out: str | Path, alpha: int = 256, rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125),
+                  sizes: tuple[int, ...] | None = None, device: str = "cpu", dataset: str | Path | None = None,
+                  n_images: int = 10, height: int = 144, width: int = 256, warmup: int = 5, repeats: int = 3,
+                  log=print) -> dict:
+    """Measure a slimmable network at ``rhos`` (or static networks of ``sizes``) and write the
+    profile ``out`` (JSON), its Table I as ``.md`` and a plot against the Jetson as ``.png``.
+
+    Raises:
+        ConfigError: ``device`` is CUDA on a machine without one.
+    """
+    import json
+    import platform
+
+    from cadence_bullet.energy.profile import SHIPPED
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"--device {device}: no CUDA device on this machine")
+    torch.manual_seed(0)
+    if sizes:
+        nets = [(SlimmableDepthNet(int(a), (1.0,)), 1.0) for a in sizes]
+    else:
+        net = SlimmableDepthNet(int(alpha), tuple(rhos))
+        nets = [(net, r) for r in rhos]
+    images = benchmark_images(dataset, n_images, height, width)
+    meter, note = find_power_meter(device)
+    log(f"power: {note}")
+    results = benchmark(nets, images, device, warmup, repeats, meter=meter)
+    name = torch.cuda.get_device_name(0) if device.startswith("cuda") else (
+        f"{platform.processor() or platform.machine()} CPU, {torch.get_num_threads()} threads")
+    method = (f"batch 1, {width}x{height} RGB, {len(images)} images, {warmup} warm-up passes per network, "
+              f"{repeats} repeats in randomised order; latency median and p90 per size")
+    prof = profile_dict(results, name, note, method)
+    out = Path(out)
+    atomic_write_json(out, prof)
+    atomic_write_bytes(out.with_suffix(".md"), markdown_table(prof).encode())
+    ref = json.loads((SHIPPED / "jetson-orin-nano.json").read_text())
+    atomic_write_bytes(out.with_suffix(".png"), plot_png(prof, ref))
+    return prof

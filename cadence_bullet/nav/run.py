@@ -67,3 +67,33 @@ def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0):
     model = (record.get("inputs") or {}).get("predictions")
     return CadenceNavEnv(record["cache"], record["paths"], cfg, mode=record["mode"], static_rho=record["static_rho"],
                          seed=seed, model=model, backend=backend)
+
+
+def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
+                 fallback: Preset | None = None) -> dict:
+    """Evaluate a run's best model (its last checkpoint if none) on ``split`` in the run's own env;
+    writes ``eval_SPLIT.json`` (``eval_SPLIT_live.json``) and returns the summary. Flown live, the
+    same paths are also flown on the cache: ``same_actions_as_cache`` is the share of paths whose
+    action sequence is identical (a policy should not tell the two apart)."""
+    import numpy as np
+
+    from cadence_bullet.fsutil import atomic_write_json
+    from cadence_bullet.nav.algorithms import load_model
+    from cadence_bullet.nav.evaluate import evaluate_policy
+
+    run = Path(run_dir)
+    cfg, record = load_run(run, fallback)
+    env = run_env(record, cfg, backend=backend)
+    model = load_model(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"),
+                       record["model_class"])
+    summary, records = evaluate_policy(model, env, split, n_paths)
+    summary["backend"] = backend
+    if backend == "live":
+        _, on_cache = evaluate_policy(model, run_env(record, cfg), split, n_paths)
+        same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]
+        summary["same_actions_as_cache"] = float(np.mean(same))
+        summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
+        env.backend.close()
+    suffix = "" if backend == "cache" else f"_{backend}"
+    atomic_write_json(run / f"eval_{split}{suffix}.json", {"summary": summary, "paths": records})
+    return summary

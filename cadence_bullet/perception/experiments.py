@@ -25,11 +25,18 @@ CONFIG_I = (1.0, 0.5, 0.25, 0.125)
 CONFIG_II = (1.0, 1 / 32, 1 / 64)
 
 
-def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...],
+def static_sizes(alpha: int) -> tuple[int, ...]:
+    """The paper's static networks beside a slimmable one of ``alpha``: alpha/8, /4, /2, alpha (>= 8)."""
+    return tuple(a for a in (alpha // 8, alpha // 4, alpha // 2, alpha) if a >= 8)
+
+
+def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,
                     epochs: int, max_train_images: int, n_test: int, seed: int = 0, log=print) -> dict:
+    """``statics``: the static networks' alphas (None: :func:`static_sizes` of ``base.alpha``)."""
     from cadence_bullet.data.dataset import RGBDDataset
 
     out = Path(out)
+    statics = static_sizes(base.alpha) if statics is None else statics
     runs = {f"static-{a}": dataclasses.replace(base, alpha=a, rhos=(1.0,)) for a in statics}
     runs["slim-I"] = dataclasses.replace(base, rhos=CONFIG_I)
     runs["slim-II"] = dataclasses.replace(base, rhos=CONFIG_II)

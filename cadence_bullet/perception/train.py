@@ -248,3 +248,23 @@ def load_model(folder: str | Path) -> SlimmableDepthNet:
         raise DatasetError(f"{weights}: unreadable or not this network's weights (truncated or corrupt?): "
                            f"{type(e).__name__}: {str(e).splitlines()[0][:160]}") from None
     return net.eval()
+
+
+def evaluate_model(model_dir: str | Path, dataset: str | Path | None = None) -> dict:
+    """Metrics per width on the test split of ``dataset`` (default: the one the model was trained
+    on) and on its hold-out-quadrant part; written to the model folder's ``metrics.json``."""
+    from cadence_bullet.data.dataset import RGBDDataset
+    from cadence_bullet.world.grid import in_holdout
+
+    net = load_model(model_dir)
+    if dataset is None:
+        try:
+            dataset = json.loads((Path(model_dir) / "config.json").read_text())["dataset"]["dir"]
+        except (KeyError, ValueError) as e:
+            raise DatasetError(f"{Path(model_dir) / 'config.json'}: names no dataset ({e}); give --dataset") from None
+    ds = RGBDDataset(dataset, "test")
+    holdout = lambda pose: in_holdout(pose[:, 0], pose[:, 1])  # noqa: E731 (pose: (N, 5) x, y, z, yaw, pitch)
+    metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
+               "dataset": str(ds.folder), "n_test": len(ds)}
+    atomic_write_json(Path(model_dir) / "metrics.json", metrics)
+    return metrics
