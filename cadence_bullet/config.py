@@ -314,11 +314,11 @@ class NavConfig:
 
 @dataclass(frozen=True)
 class DQNConfig:
-    """The double DQN and its training schedule."""
+    """The off-policy algorithm: its updates, exploration and network."""
 
     algorithm: Algorithm = "double_dqn"
-    """'double_dqn' (the paper's; with DQfD's demonstrations where demo_in_batch or
-    dqfd_pretrain_steps ask for them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
+    """'double_dqn' (the paper's; with DQfD's demonstrations where the ``dqfd`` section asks for
+    them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
     total_timesteps: int = 100000
     """Environment steps to train for."""
     learning_rate: float = 1e-4
@@ -345,44 +345,6 @@ class DQNConfig:
     """Hidden layers of the Q head after the features extractor."""
     depth_encoding: Literal["linear", "inverse"] = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
-    burn_in_episodes: int = 0
-    """Curriculum: episodes on the first level."""
-    level_up_episodes: int = 1
-    """Curriculum: episodes between level-ups (fixed schedule)."""
-    level_up_success: float = 0.0
-    """Curriculum: level up when the current level's training success reaches this (0: fixed schedule)."""
-    level_up_window: int = 200
-    """Curriculum: episodes of the current level the success-gated schedule averages over."""
-    val_every_episodes: int = 1000
-    """Validation period, training episodes."""
-    val_paths: int = 200
-    """Validation paths evaluated each time."""
-    patience: int = 8
-    """Validations without improvement before stopping."""
-    demo_paths: int = 6000
-    """Warm start: A* train paths replayed as demonstrations for pre-training (0: none)."""
-    demo_all_optimal: bool = True
-    """Warm start: count every optimal motion of a demonstration state as expert (else only A*'s)."""
-    pretrain_epochs: int = 12
-    """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
-    pretrain_learning_rate: float = 5e-4
-    """Adam learning rate of the pre-training (the RL's own is learning_rate)."""
-    dagger_rounds: int = 3
-    """Warm start: DAgger rounds after pre-training: fly the classifier on train paths, label the states
-    it visits with the planner's optimal motions, pre-train again on everything (0: none)."""
-    dagger_paths: int = 2000
-    """Warm start: train paths flown per DAgger round."""
-    dagger_epochs: int = 3
-    """Warm start: epochs over the aggregated labels after each DAgger round."""
-    dqfd_pretrain_steps: int = 0
-    """Warm start: gradient steps of DQfD's pre-training phase (TD + large-margin loss on the
-    demonstrations only) after the classifier, so that RL starts from Q-values (0: none)."""
-    demo_in_batch: float = 0.25
-    """DQfD: share of every batch drawn from the permanent demonstration set (0: pre-training only)."""
-    demo_margin: float = 0.8
-    """DQfD: margin of the large-margin loss on demonstration samples."""
-    demo_margin_weight: float = 1.0
-    """DQfD: weight of the large-margin loss."""
     checkpoint_steps: int = 50000
     """Steps between resumable checkpoints (model, replay buffer, curriculum, counters); the quick
     preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
@@ -390,13 +352,92 @@ class DQNConfig:
     def __post_init__(self) -> None:
         _check(self.total_timesteps > 0 and self.batch_size > 0 and self.buffer_size > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
-        _check(0 <= self.level_up_success <= 1, "dqn.level_up_success must be in [0, 1]")
-        _check(0 <= self.demo_in_batch < 1, "dqn.demo_in_batch must be in [0, 1)")
         _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")
-        _check(self.algorithm == "double_dqn" or (self.demo_in_batch == 0 and self.dqfd_pretrain_steps == 0),
-               "dqn.algorithm 'dqn' has no DQfD: set dqn.demo_in_batch and dqn.dqfd_pretrain_steps to 0")
         _check(0 <= self.exploration_final_eps <= self.exploration_initial_eps <= 1,
                "dqn: 0 <= exploration_final_eps <= exploration_initial_eps <= 1")
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """The training curriculum over the difficulty levels (one owner: the trainer's sampler)."""
+
+    burn_in_episodes: int = 0
+    """Episodes on the first level."""
+    level_up_episodes: int = 1
+    """Episodes between level-ups (fixed schedule)."""
+    level_up_success: float = 0.0
+    """Level up when the current level's training success reaches this (0: fixed schedule)."""
+    level_up_window: int = 200
+    """Episodes of the current level the success-gated schedule averages over."""
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.level_up_success <= 1, "curriculum.level_up_success must be in [0, 1]")
+        _check(self.burn_in_episodes >= 0 and self.level_up_episodes >= 0 and self.level_up_window > 0,
+               "curriculum episode counts must be >= 0 (window > 0)")
+
+
+@dataclass(frozen=True)
+class ValidationConfig:
+    """Validation during training: the best model and early stopping."""
+
+    val_every_episodes: int = 1000
+    """Validation period, training episodes."""
+    val_paths: int = 200
+    """Validation paths evaluated each time."""
+    patience: int = 8
+    """Validations without improvement before stopping."""
+
+    def __post_init__(self) -> None:
+        _check(self.val_every_episodes > 0 and self.val_paths > 0 and self.patience > 0,
+               "validation counts must be > 0")
+
+
+@dataclass(frozen=True)
+class WarmStartConfig:
+    """The warm start before RL: A* demonstrations, the classifier and DAgger."""
+
+    demo_paths: int = 6000
+    """A* train paths replayed as demonstrations for pre-training (0: no warm start)."""
+    demo_all_optimal: bool = True
+    """Count every optimal motion of a demonstration state as expert (else only A*'s)."""
+    pretrain_epochs: int = 12
+    """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
+    pretrain_learning_rate: float = 5e-4
+    """Adam learning rate of the pre-training (the RL's own is dqn.learning_rate)."""
+    dagger_rounds: int = 3
+    """DAgger rounds after pre-training: fly the classifier on train paths, label the states it
+    visits with the planner's optimal motions, pre-train again on everything (0: none)."""
+    dagger_paths: int = 2000
+    """Train paths flown per DAgger round."""
+    dagger_epochs: int = 3
+    """Epochs over the aggregated labels after each DAgger round."""
+
+    def __post_init__(self) -> None:
+        _check(min(self.demo_paths, self.pretrain_epochs, self.dagger_rounds, self.dagger_paths,
+                   self.dagger_epochs) >= 0, "warm_start counts must be >= 0")
+
+
+@dataclass(frozen=True)
+class DQfDConfig:
+    """DQfD (Hester et al. 2018) over the double DQN, on the warm start's demonstrations."""
+
+    dqfd_pretrain_steps: int = 0
+    """Gradient steps of DQfD's pre-training phase (TD + large-margin loss on the demonstrations
+    only) after the classifier, so that RL starts from Q-values (0: none)."""
+    demo_in_batch: float = 0.25
+    """Share of every batch drawn from the permanent demonstration set (0: pre-training only)."""
+    demo_margin: float = 0.8
+    """Margin of the large-margin loss on demonstration samples."""
+    demo_margin_weight: float = 1.0
+    """Weight of the large-margin loss."""
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.demo_in_batch < 1, "dqfd.demo_in_batch must be in [0, 1)")
+        _check(self.dqfd_pretrain_steps >= 0, "dqfd.dqfd_pretrain_steps must be >= 0")
+
+    @property
+    def used(self) -> bool:
+        return self.demo_in_batch > 0 or self.dqfd_pretrain_steps > 0
 
 
 @dataclass(frozen=True)
@@ -417,12 +458,19 @@ class Preset:
     energy: EnergyConfig = field(default_factory=EnergyConfig)
     nav: NavConfig = field(default_factory=NavConfig)
     dqn: DQNConfig = field(default_factory=DQNConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    validation: ValidationConfig = field(default_factory=ValidationConfig)
+    warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
+    dqfd: DQfDConfig = field(default_factory=DQfDConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
             steps = m / self.world.grid_res_m
             _check(abs(steps - round(steps)) < 1e-9 and steps >= 1,
                    f"drone.move_magnitudes_m: {m} is not a multiple of world.grid_res_m {self.world.grid_res_m}")
+
+        _check(self.dqn.algorithm == "double_dqn" or not self.dqfd.used,
+               "dqn.algorithm 'dqn' has no DQfD: set dqfd.demo_in_batch and dqfd.dqfd_pretrain_steps to 0")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -441,10 +489,11 @@ PRESETS: dict[str, Preset] = {
         mde=MDEConfig(alpha=16, epochs=2, batch_size=8, patience=2),
         nav=NavConfig(policy_height_px=36, policy_width_px=64),
         dqn=DQNConfig(total_timesteps=600, learning_starts=100, buffer_size=2000, target_update_interval=100,
-                      exploration_steps=300, net_arch=(32, 32), burn_in_episodes=5, level_up_episodes=5,
-                      val_every_episodes=10, val_paths=5, checkpoint_steps=200, demo_paths=50, pretrain_epochs=2,
-                      level_up_success=0.3, level_up_window=5, dagger_rounds=1, dagger_paths=10, dagger_epochs=1,
-                      dqfd_pretrain_steps=50, patience=100),
+                      exploration_steps=300, net_arch=(32, 32), checkpoint_steps=200),
+        curriculum=CurriculumConfig(burn_in_episodes=5, level_up_episodes=5, level_up_success=0.3, level_up_window=5),
+        validation=ValidationConfig(val_every_episodes=10, val_paths=5, patience=100),
+        warm_start=WarmStartConfig(demo_paths=50, pretrain_epochs=2, dagger_rounds=1, dagger_paths=10, dagger_epochs=1),
+        dqfd=DQfDConfig(dqfd_pretrain_steps=50),
     ),
     "quick": Preset(
         name="quick",
@@ -462,9 +511,12 @@ PRESETS: dict[str, Preset] = {
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
-        dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, burn_in_episodes=10000,
-                      level_up_episodes=10000, val_every_episodes=10000, val_paths=1000, patience=10,
-                      checkpoint_steps=500000, demo_paths=0, exploration_initial_eps=1.0, level_up_success=0.0),
+        dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,
+                      exploration_initial_eps=1.0),
+        curriculum=CurriculumConfig(burn_in_episodes=10000, level_up_episodes=10000, level_up_success=0.0),
+        validation=ValidationConfig(val_every_episodes=10000, val_paths=1000, patience=10),
+        warm_start=WarmStartConfig(demo_paths=0),
+        dqfd=DQfDConfig(demo_in_batch=0.0),
         collect=CollectConfig(n_samples=20000, shard_size=500),
     ),
 }

@@ -52,8 +52,9 @@ def run(seed: int = 7, log=print) -> dict:
     out["env_steps_per_s"] = out["env_steps_per_s_adaptive"]
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0)
     d = dataclasses.replace(cfg.dqn, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
-                            net_arch=(128, 128, 128), demo_paths=0)  # the plain double DQN, no warm start
-    model = make_model(env, d, seed=0)
+                            net_arch=(128, 128, 128))
+    plain = dataclasses.replace(cfg, dqn=d, warm_start=dataclasses.replace(cfg.warm_start, demo_paths=0))
+    model = make_model(env, plain, seed=0)  # the plain double DQN, no warm start
     model.learn(1000)
     t = time.perf_counter()
     model.learn(4000, reset_num_timesteps=False)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from stable_baselines3 import DQN
 
-from cadence_bullet.config import DQNConfig
+from cadence_bullet.config import Preset
 from cadence_bullet.nav.dqfd import DQfD
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 
@@ -19,18 +19,20 @@ ALGORITHMS = {"double_dqn": DoubleDQN, "dqn": DQN}
 CLASSES = {c.__name__: c for c in (DoubleDQN, DQfD, DQN)}
 
 
-def model_class(d: DQNConfig) -> type:
-    """The class ``make_model`` builds: DQfD over the double DQN where demonstrations are used."""
-    if d.algorithm == "double_dqn" and d.demo_paths > 0 and (d.demo_in_batch > 0 or d.dqfd_pretrain_steps > 0):
+def model_class(cfg: Preset) -> type:
+    """The class ``make_model`` builds: DQfD over the double DQN where the warm start's
+    demonstrations are used by DQfD."""
+    if cfg.dqn.algorithm == "double_dqn" and cfg.warm_start.demo_paths > 0 and cfg.dqfd.used:
         return DQfD
-    return ALGORITHMS[d.algorithm]
+    return ALGORITHMS[cfg.dqn.algorithm]
 
 
-def make_model(env, d: DQNConfig, seed: int = 0, tensorboard_log: str | Path | None = None):
-    """The model of ``d`` on ``env`` (a CadenceNavEnv or a VecEnv of them): the depth-stack CNN
-    features extractor, SB3's MultiInputPolicy, exploration over ``exploration_steps``."""
-    cls = model_class(d)
-    extra = ({"demo_fraction": d.demo_in_batch, "demo_margin": d.demo_margin, "demo_weight": d.demo_margin_weight}
+def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | None = None):
+    """The model of ``cfg`` (its ``dqn`` and ``dqfd`` sections) on ``env`` (a CadenceNavEnv or a
+    VecEnv of them): the depth-stack CNN features extractor, SB3's MultiInputPolicy, exploration
+    over ``dqn.exploration_steps``."""
+    cls, d, q = model_class(cfg), cfg.dqn, cfg.dqfd
+    extra = ({"demo_fraction": q.demo_in_batch, "demo_margin": q.demo_margin, "demo_weight": q.demo_margin_weight}
              if cls is DQfD else {})
     return cls("MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
                learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,

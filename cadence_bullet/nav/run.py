@@ -23,14 +23,14 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
     from cadence_bullet.nav.algorithms import model_class
 
     return {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
-            "model_class": model_class(cfg.dqn).__name__, "mode": mode, "static_rho": static_rho,
+            "model_class": model_class(cfg).__name__, "mode": mode, "static_rho": static_rho,
             "seed": seed, "preset": cfg.to_dict(),
             "cache": str(Path(b.cache.folder).resolve()), "paths": str(Path(env.paths_dir).resolve()),
             "inputs": {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
                        "moves": b.moves_key, "paths_request": env.paths_request,
                        "predictions": None if b.ground_truth else b.model_sha},
             # kept at the top level for readers of schema 1 (report, older tools)
-            "nav": cfg.to_dict()["nav"], "dqn": cfg.to_dict()["dqn"], "energy": cfg.energy.profile}
+            "nav": cfg.to_dict()["nav"], "energy": cfg.energy.profile}
 
 
 def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Preset, dict]:

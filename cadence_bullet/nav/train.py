@@ -1,12 +1,13 @@
 """Train a navigation (static, ground_truth) or navigation-and-adaptation (adaptive) policy with
 double DQN, the curriculum and validation; resumable after a kill.
 
-Warm start (``dqn.demo_paths`` > 0): the Q-network is first pre-trained as a classifier on A*
-demonstrations, then for ``dqn.dagger_rounds`` DAgger rounds on the states it visits itself,
-labelled by the planner, then for ``dqn.dqfd_pretrain_steps`` steps of DQfD's pre-training phase on
-the demonstrations, which turns the classifier's outputs into Q-values (``pretrained.zip``); with
-``dqn.demo_in_batch`` > 0 the demonstrations then stay as DQfD's permanent set (a share of every
-batch, with the large-margin loss).
+Warm start (``warm_start.demo_paths`` > 0, :mod:`cadence_bullet.nav.warm_start`): the Q-network is
+first pre-trained as a classifier on A* demonstrations, then for ``warm_start.dagger_rounds`` DAgger
+rounds on the states it visits itself, labelled by the planner, then for ``dqfd.dqfd_pretrain_steps``
+steps of DQfD's pre-training phase on the demonstrations, which turns the classifier's outputs into
+Q-values (``pretrained.zip``); with ``dqfd.demo_in_batch`` > 0 the demonstrations then stay as
+DQfD's permanent set (a share of every batch, with the large-margin loss). The model is built by
+:func:`cadence_bullet.nav.algorithms.make_model` from ``dqn.algorithm``.
 
 Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``state.json`` (the
 resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
@@ -73,10 +74,12 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     timing = json.loads((out / "timing.json").read_text()) if (out / "timing.json").is_file() else {}
     if config.get("pretrain"):
         timing.setdefault("pretrain_s", config["pretrain"]["seconds"])
-    schedule = CurriculumSampler([len(b) for b in env.by_level], d.burn_in_episodes, d.level_up_episodes,
-                                 success_threshold=d.level_up_success or None, success_window=d.level_up_window,
+    c, w = cfg.curriculum, cfg.warm_start
+    schedule = CurriculumSampler([len(b) for b in env.by_level], c.burn_in_episodes, c.level_up_episodes,
+                                 success_threshold=c.level_up_success or None, success_window=c.level_up_window,
                                  seed=seed)
-    validation = ValidationCallback(eval_env, out, d.val_every_episodes, d.val_paths, d.patience)
+    v = cfg.validation
+    validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience)
     if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
         resume_rl = (out / "checkpoint.zip").is_file()
         model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], env)
@@ -90,19 +93,20 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             validation.episodes, validation.best, validation.bad, validation.history = (
                 v["episodes"], v["best"], v["bad"], v["history"])
     else:
-        model = make_model(env, d, seed, tensorboard_log=out / "tb")
+        model = make_model(env, cfg, seed, tensorboard_log=out / "tb")
         reset = True
-        if d.demo_paths > 0:  # warm start on A* demonstrations before any RL
-            pre = warm_start(model, env, d, seed)
+        if w.demo_paths > 0:  # warm start on A* demonstrations before any RL
+            pre = warm_start(model, env, cfg, seed)
             timing["pretrain_s"] = pre["seconds"]
             config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
             model.save(out / "pretrained.tmp.zip")
             (out / "pretrained.tmp.zip").replace(out / "pretrained.zip")
     remaining = d.total_timesteps - model.num_timesteps
-    if remaining > 0 and getattr(model, "demonstrations", False) is None and d.demo_paths > 0 and d.demo_in_batch > 0:
+    resumed_without_demos = getattr(model, "demonstrations", False) is None
+    if remaining > 0 and resumed_without_demos and w.demo_paths > 0 and cfg.dqfd.demo_in_batch > 0:
         # resumed: the demonstrations are rebuilt (deterministic from the seed), not saved
-        model.set_demonstrations(collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal), seed)
+        model.set_demonstrations(collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal), seed)
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,
                                   _Checkpoint(out, d.checkpoint_steps, schedule, validation)])

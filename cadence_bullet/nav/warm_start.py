@@ -155,11 +155,11 @@ def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, ba
     return acc
 
 
-def warm_start(model, env: CadenceNavEnv, d, seed: int = 0) -> dict:
-    """The whole warm start of ``dqn`` settings ``d`` on ``model`` before any RL: pre-train as a
-    classifier on ``d.demo_paths`` A* demonstrations, then ``d.dagger_rounds`` DAgger rounds, then
-    (DQfD) ``d.dqfd_pretrain_steps`` of DQfD's pre-training phase; with ``d.demo_in_batch`` > 0 the
-    demonstrations stay attached as DQfD's permanent set.
+def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
+    """The whole warm start of a preset ``cfg`` on ``model`` before any RL: pre-train as a classifier
+    on ``warm_start.demo_paths`` A* demonstrations, then ``warm_start.dagger_rounds`` DAgger rounds,
+    then (DQfD) ``dqfd.dqfd_pretrain_steps`` of DQfD's pre-training phase; with
+    ``dqfd.demo_in_batch`` > 0 the demonstrations stay attached as DQfD's permanent set.
 
     Returns:
         what it measured: transitions, classifier accuracy, per DAgger round the states and
@@ -167,23 +167,24 @@ def warm_start(model, env: CadenceNavEnv, d, seed: int = 0) -> dict:
     """
     import time
 
+    w, q = cfg.warm_start, cfg.dqfd
     started = time.perf_counter()
-    demos = collect_demonstrations(env, d.demo_paths, seed, d.demo_all_optimal)
-    acc = pretrain_q_network(model, demos.obs, demos.expert, d.pretrain_epochs, seed=seed,
-                             learning_rate=d.pretrain_learning_rate)
+    demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal)
+    acc = pretrain_q_network(model, demos.obs, demos.expert, w.pretrain_epochs, seed=seed,
+                             learning_rate=w.pretrain_learning_rate)
     pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
     obs, expert = demos.obs, demos.expert
-    for r in range(d.dagger_rounds):
-        more_obs, more_expert = label_policy_states(env, model, d.dagger_paths, seed=seed + 1 + r)
+    for r in range(w.dagger_rounds):
+        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r)
         obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
         expert = np.concatenate([expert, more_expert])
-        acc = pretrain_q_network(model, obs, expert, d.dagger_epochs, seed=seed + 1 + r,
-                                 learning_rate=d.pretrain_learning_rate)
+        acc = pretrain_q_network(model, obs, expert, w.dagger_epochs, seed=seed + 1 + r,
+                                 learning_rate=w.pretrain_learning_rate)
         pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
-    if d.dqfd_pretrain_steps > 0:
+    if q.dqfd_pretrain_steps > 0:
         model.set_demonstrations(demos, seed)
-        pre["dqfd_loss"] = model.pretrain_on_demonstrations(d.dqfd_pretrain_steps, d.pretrain_learning_rate)
+        pre["dqfd_loss"] = model.pretrain_on_demonstrations(q.dqfd_pretrain_steps, w.pretrain_learning_rate)
     pre["seconds"] = round(time.perf_counter() - started, 1)
-    if d.demo_in_batch > 0 and hasattr(model, "set_demonstrations"):
+    if q.demo_in_batch > 0 and hasattr(model, "set_demonstrations"):
         model.set_demonstrations(demos, seed)
     return pre

@@ -100,7 +100,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     for f in ("config.json", "pretrained.zip"):
         shutil.copy(tmp_path / "run" / f, early / f)
     pre = json.loads((early / "config.json").read_text())["pretrain"]
-    assert pre["transitions"] > 0 and len(pre["dagger"]) == cfg.dqn.dagger_rounds
+    assert pre["transitions"] > 0 and len(pre["dagger"]) == cfg.warm_start.dagger_rounds
     r3 = train_policy(cache, paths, early, cfg, "adaptive", seed=0)
     assert r3["timesteps"] >= cfg.dqn.total_timesteps
     assert json.loads((early / "config.json").read_text())["pretrain"] == pre  # not pre-trained again
@@ -343,8 +343,6 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
 
 def test_the_algorithm_switch_builds_each_variant(nav_data):
     """dqn.algorithm picks the class in one place; 'dqn' is SB3's own (max target), refused with DQfD."""
-    import dataclasses
-
     from stable_baselines3 import DQN
 
     from cadence_bullet.config import apply_overrides
@@ -353,11 +351,12 @@ def test_the_algorithm_switch_builds_each_variant(nav_data):
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
-    assert type(make_model(env, cfg.dqn)) is DQfD  # tiny: a warm start and DQfD's share of every batch
-    assert type(make_model(env, dataclasses.replace(cfg.dqn, demo_paths=0))) is DoubleDQN
-    plain = apply_overrides(cfg.dqn, {"algorithm": "dqn", "demo_in_batch": 0.0, "dqfd_pretrain_steps": 0})
+    assert type(make_model(env, cfg)) is DQfD  # tiny: a warm start and DQfD's share of every batch
+    assert type(make_model(env, apply_overrides(cfg, {"warm_start": {"demo_paths": 0}}))) is DoubleDQN
+    plain = apply_overrides(cfg, {"dqn": {"algorithm": "dqn"},
+                                  "dqfd": {"demo_in_batch": 0.0, "dqfd_pretrain_steps": 0}})
     model = make_model(env, plain)
     assert type(model) is DQN and isinstance(model, DQN) and not isinstance(model, DoubleDQN)
     model.learn(150)
     with pytest.raises(ConfigError, match="has no DQfD"):
-        apply_overrides(cfg.dqn, {"algorithm": "dqn"})
+        apply_overrides(cfg, {"dqn": {"algorithm": "dqn"}})
