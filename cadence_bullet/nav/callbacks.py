@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, EventCallback, StopTrainingOnNoModelImprovement
 
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.nav.env import CadenceNavEnv
@@ -41,20 +41,31 @@ class CurriculumCallback(BaseCallback):
         return True
 
 
-class ValidationCallback(BaseCallback):
+class ValidationCallback(EventCallback):
     """At the start and every ``every_episodes`` training episodes: evaluate on the validation paths, log
-    eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, keep the best model, and stop after
-    ``patience`` evaluations without a better success rate."""
+    eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, keep the best model; SB3's
+    ``StopTrainingOnNoModelImprovement`` stops training after ``patience`` evaluations without a
+    better success rate (it reads ``best_mean_reward``, here the best validation success)."""
 
     def __init__(self, eval_env: CadenceNavEnv, out: Path, every_episodes: int, n_paths: int | None = None,
                  patience: int = 10, verbose: int = 0):
-        super().__init__(verbose)
+        # SB3's stopper allows max_no_improvement_evals evaluations without improvement, then stops
+        self.stopper = StopTrainingOnNoModelImprovement(max_no_improvement_evals=patience - 1)
+        super().__init__(self.stopper, verbose)
         self.eval_env, self.out = eval_env, Path(out)
         self.every, self.n_paths, self.patience = every_episodes, n_paths, patience
         self.episodes = 0
         self.best = -1.0
         self.bad = 0
         self.history: list[dict] = []
+        self.best_mean_reward = -float("inf")
+
+    def restore(self, episodes: int, best: float, bad: int, history: list[dict]) -> None:
+        """Resume the counters of a killed run (its state.json), the stopper's included."""
+        self.episodes, self.best, self.bad, self.history = episodes, best, bad, history
+        if history:
+            self.best_mean_reward = self.stopper.last_best_mean_reward = best
+            self.stopper.no_improvement_evals, self.stopper.n_calls = bad, len(history)
 
     def _on_training_start(self) -> None:
         if not self.history:  # the starting point (a warm-started network) is a candidate too
@@ -77,4 +88,5 @@ class ValidationCallback(BaseCallback):
             self.model.save(self.out / "best_model.zip")
         else:
             self.bad += 1
-        return self.bad < self.patience
+        self.best_mean_reward = self.best
+        return self._on_event()

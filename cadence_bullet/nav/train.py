@@ -90,8 +90,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             state = json.loads((out / "state.json").read_text())
             schedule.load_state_dict(state["curriculum"])
             v = state["validation"]
-            validation.episodes, validation.best, validation.bad, validation.history = (
-                v["episodes"], v["best"], v["bad"], v["history"])
+            validation.restore(v["episodes"], v["best"], v["bad"], v["history"])
     else:
         model = make_model(env, cfg, seed, tensorboard_log=out / "tb")
         reset = True

@@ -299,19 +299,29 @@ def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(
         def save(self, path):
             saved.append(self.score)
 
+        def get_env(self):
+            return None
+
     def fake_evaluate(m, e, split, n):
         m.score = next(scores)
         return {"success_rate": m.score, "mean_energy_mJ": 0.0, "mean_steps": 1.0}, []
 
     monkeypatch.setattr("cadence_bullet.nav.callbacks.evaluate_policy", fake_evaluate)
     val = ValidationCallback(env, tmp_path, every_episodes=2, patience=2)
-    val.model = Policy()
+    val.init_callback(Policy())
     val.locals = {"dones": [True]}
     val._on_training_start()  # the start: 0.5
     go = [val._on_step() for _ in range(8)]  # episodes 1..8: validations at 2, 4, 6, 8
     assert [h["success_rate"] for h in val.history] == [0.5, 0.2, 0.7, 0.6, 0.6]
     assert saved == [0.5, 0.7] and val.best == 0.7
     assert go == [True] * 7 + [False]  # two validations without improvement after 0.7
+    # resumed after the fourth validation (best 0.7, one without improvement): the next one stops
+    scores = iter([0.65])
+    again = ValidationCallback(env, tmp_path, every_episodes=2, patience=2)
+    again.init_callback(Policy())
+    again.restore(6, 0.7, 1, val.history[:4])
+    again.locals = {"dones": [True, True]}
+    assert again._on_step() is False and again.bad == 2
 
 
 @pytest.mark.slow
