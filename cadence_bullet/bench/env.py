@@ -1,7 +1,8 @@
 """Env benchmark: random-policy steps per second of the cached env in one process, and training
 steps per second of the double DQN on it (the gradient step bounds training), and the live
 backend's (PyBullet drone and camera, the depth network in the loop) for the same random policy.
-Needs a built quick world, cache with predictions and episode sets (``make demo``)."""
+Also evaluation paths per second, one path at a time and batched. Needs a built quick world, cache
+with predictions and episode sets (``make demo``)."""
 
 from __future__ import annotations
 
@@ -59,10 +60,25 @@ def run(seed: int = 7, log=print) -> dict:
     t = time.perf_counter()
     model.learn(4000, reset_num_timesteps=False)
     out["train_env_steps_per_s"] = round(4000 / (time.perf_counter() - t), 1)
+    # evaluation: 200 test paths one at a time, then 64 at a time (one forward pass per step)
+    from cadence_bullet.nav.evaluate import evaluate_policy
+
+    test_env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=1)
+    timed = {}
+    for batch in (1, 64):
+        t = time.perf_counter()
+        timed[batch] = evaluate_policy(model, test_env, "test", 200, batch=batch)
+        out[f"eval_paths_per_s_batch{batch}"] = round(200 / (time.perf_counter() - t), 1)
+    out["eval_paths_per_s"] = out["eval_paths_per_s_batch64"]
+    out["eval_batched_same_actions"] = float(np.mean([a["actions"] == b["actions"]
+                                                      for a, b in zip(timed[1][1], timed[64][1], strict=True)]))
     log(f"cached env, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
         f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
     log(f"live env (PyBullet drone and camera, depth network in the loop): {out['live_env_steps_per_s']:.0f} "
         f"steps/s; the cache is {out['env_steps_per_s'] / out['live_env_steps_per_s']:.0f}x faster")
     log(f"double DQN training (train_freq 4, batch 32): {out['train_env_steps_per_s']:.0f} env steps/s")
+    log(f"evaluation, 200 test paths: {out['eval_paths_per_s_batch1']:.1f} paths/s one at a time, "
+        f"{out['eval_paths_per_s']:.1f} batched ({out['eval_paths_per_s'] / out['eval_paths_per_s_batch1']:.1f}x; "
+        f"same actions on {out['eval_batched_same_actions']:.1%} of the paths; target 50 paths/s)")
     return out

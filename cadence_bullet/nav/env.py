@@ -161,7 +161,12 @@ class CadenceNavEnv(gym.Env):
     def _vec(self, e: Episode) -> np.ndarray:
         """(4,) float32 of the module docstring, from the GPS/IMU reading of the drone's pose (exact
         where the pose sensor's noise is 0)."""
-        x, y, _, yaw = self.pose_sensor.read(*self.grid.centre(e.ix, e.iy), self.grid.alt_m, HEADINGS_DEG[e.heading])
+        if self.pose_sensor.noiseless:  # the same values as read() gives without noise, minus its arrays
+            (x, y), yaw, h = self.grid.centre(e.ix, e.iy), HEADINGS_DEG[e.heading], e.heading
+        else:
+            x, y, _, yaw = self.pose_sensor.read(*self.grid.centre(e.ix, e.iy), self.grid.alt_m,
+                                                 HEADINGS_DEG[e.heading])
+            h = int(round(yaw / 90.0)) % 4  # the heading the reading is nearest
         tx, ty = self.grid.centre(e.tx, e.ty)
         dist = math.hypot(tx - x, ty - y)
         bearing = math.atan2(ty - y, tx - x)
@@ -169,7 +174,6 @@ class CadenceNavEnv(gym.Env):
             # relative to the heading and shifted by half a turn: straight ahead maps to the middle of
             # the range (0.55) and the wrap-around lies behind the drone, not in front of it
             bearing = bearing - math.radians(yaw) + math.pi
-        h = int(round(yaw / 90.0)) % 4  # the heading the reading is nearest
         sx, sy = HEADING_STEP[h]
         half = self.size_m / 2
         ahead = (half - x if sx > 0 else x + half) if sx else (half - y if sy > 0 else y + half)

@@ -15,8 +15,60 @@ def fifo_depth(obs: dict) -> float | None:
     return round(float(d[full].mean()), 2) if full.any() else None
 
 
-def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None) -> tuple[dict, list]:
+def _new_record(env: CadenceNavEnv, paths, i: int, obs: dict, info: dict) -> dict:
+    return {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
+            "target": env.cell_centre(*(int(v) for v in paths.target[i])),
+            "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
+            "energy_mJ": info["energy_mJ"], "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"])}
+
+
+def _add_step(rec: dict, action: int, obs: dict, info: dict) -> None:
+    rec["actions"].append(int(action))
+    rec["rhos"].append(info["rho"])
+    rec["trajectory"].append(info["position"])
+    rec["fifo_depth_m"].append(fifo_depth(obs))
+    rec["energy_mJ"] += info["energy_mJ"]
+    rec["latency_ms"] += info["latency_ms"]
+    rec["acquisitions"] += int(info["acquired"])
+
+
+def _finish(rec: dict, info: dict) -> None:
+    rec.update(success=bool(info["is_success"]), steps=info["steps"], reason=info["termination_reason"])
+
+
+def _batched(model, env: CadenceNavEnv, split: str, chosen: list[int], batch: int) -> list[dict]:
+    """Up to ``batch`` episodes at once on one env (its episode state swapped in per step), one
+    forward pass of the model per step for every live episode."""
+    paths = env.paths[split]
+    pending, active, done = list(chosen), [], {}
+    while pending or active:
+        while pending and len(active) < batch:
+            i = pending.pop(0)
+            obs, info = env.reset(options={"split": split, "index": i})
+            active.append((_new_record(env, paths, i, obs, info), env.episode, obs))
+        stacked = {k: np.stack([o[k] for _, _, o in active]) for k in active[0][2]}
+        actions, _ = model.predict(stacked, deterministic=True)
+        still = []
+        for (rec, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
+            env.episode = episode
+            obs, _, terminated, truncated, info = env.step(int(action))
+            _add_step(rec, action, obs, info)
+            if terminated or truncated:
+                _finish(rec, info)
+                done[rec["path"]] = rec
+            else:
+                still.append((rec, episode, obs))
+        active = still
+    return [done[i] for i in chosen]
+
+
+def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None,
+                    batch: int = 64) -> tuple[dict, list]:
     """Run ``model`` (anything with ``predict(obs, deterministic=True)``) on the split's paths.
+
+    An SB3 model flies ``batch`` paths at once (one batched forward pass per step; the same actions
+    as one path at a time up to float ties between batch sizes) where the pose sensor is noiseless;
+    other policies (the baselines) and noisy sensors fly one path at a time.
 
     Returns:
         summary (success rate, per level, mean energy / steps / acquisitions / latency) and one
@@ -27,28 +79,22 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
     n = len(paths) if n_paths is None else min(n_paths, len(paths))
     # path sets are stored level by level: a subset is spread evenly so that it keeps every level
     chosen = np.linspace(0, len(paths) - 1, n).round().astype(int) if n < len(paths) else np.arange(n)
-    records = []
-    for i in (int(k) for k in chosen):
-        obs, info = env.reset(options={"split": split, "index": i})
-        rec = {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
-               "target": env.cell_centre(*(int(v) for v in paths.target[i])),
-               "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
-               "energy_mJ": info["energy_mJ"],
-               "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"])}
-        done = False
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(int(action))
-            done = terminated or truncated
-            rec["actions"].append(int(action))
-            rec["rhos"].append(info["rho"])
-            rec["trajectory"].append(info["position"])
-            rec["fifo_depth_m"].append(fifo_depth(obs))
-            rec["energy_mJ"] += info["energy_mJ"]
-            rec["latency_ms"] += info["latency_ms"]
-            rec["acquisitions"] += int(info["acquired"])
-        rec.update(success=bool(info["is_success"]), steps=info["steps"], reason=info["termination_reason"])
-        records.append(rec)
+    chosen = [int(k) for k in chosen]
+    if batch > 1 and hasattr(model, "policy") and env.pose_sensor.noiseless:
+        records = _batched(model, env, split, chosen, batch)
+    else:
+        records = []
+        for i in chosen:
+            obs, info = env.reset(options={"split": split, "index": i})
+            rec = _new_record(env, paths, i, obs, info)
+            done = False
+            while not done:
+                action, _ = model.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, info = env.step(int(action))
+                done = terminated or truncated
+                _add_step(rec, action, obs, info)
+            _finish(rec, info)
+            records.append(rec)
     levels = sorted({r["level"] for r in records})
     summary = {"split": split, "paths": n, "success_rate": float(np.mean([r["success"] for r in records])),
                "success_per_level": {lv: float(np.mean([r["success"] for r in records if r["level"] == lv]))

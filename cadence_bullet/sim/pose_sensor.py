@@ -33,6 +33,10 @@ class PoseSensor:
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng([seed or 0, 0x6E5])
         return cls(cfg.gps_noise_std_m, cfg.yaw_noise_std_deg, rng)
 
+    @property
+    def noiseless(self) -> bool:
+        return self.position_std_m == 0 and self.yaw_std_deg == 0
+
     def read(self, x: float, y: float, z: float, yaw_deg: float) -> np.ndarray:
         """(4,) float64 noisy (x, y, z, yaw_deg)."""
         out = np.array([x, y, z, yaw_deg], np.float64)

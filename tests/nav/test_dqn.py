@@ -370,3 +370,19 @@ def test_the_algorithm_switch_builds_each_variant(nav_data):
     model.learn(150)
     with pytest.raises(ConfigError, match="has no DQfD"):
         apply_overrides(cfg, {"dqn": {"algorithm": "dqn"}})
+
+
+@pytest.mark.numerics
+@pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
+def test_batched_evaluation_equals_path_by_path(nav_data, mode):
+    """Flying 16 paths at once (one forward pass per step for every live episode) gives the same
+    records as one path at a time, paths of every length finishing at different steps."""
+    from cadence_bullet.nav.evaluate import evaluate_policy
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode=mode)
+    model = _model(env)
+    model.learn(300)  # some training, so that the greedy actions vary from state to state
+    one = evaluate_policy(model, env, "test", batch=1)
+    many = evaluate_policy(model, env, "test", batch=16)
+    assert one == many and len({len(r["actions"]) for r in one[1]}) > 3
