@@ -80,6 +80,8 @@ class Episode:
     """(tau, H, W) uint8 FIFO of depth maps, newest first."""
     vec: np.ndarray
     """(4 * tau,) float32 FIFO of the pose vectors, newest first."""
+    cost_to_go: np.ndarray | None = None
+    """(n * n * 4,) the planner's actions-to-goal from every state, once ``optimal_actions`` asked."""
 
 
 class CadenceNavEnv(gym.Env):
@@ -156,7 +158,6 @@ class CadenceNavEnv(gym.Env):
         self._cursor = {"val": 0, "test": 0}
         self.episode: Episode | None = None
         self._planner = None
-        self._cost_to_go: tuple | None = None
 
     def _vec(self, e: Episode) -> np.ndarray:
         """(4,) float32 of the module docstring, from the GPS/IMU reading of the drone's pose (exact
@@ -227,9 +228,9 @@ class CadenceNavEnv(gym.Env):
         e = self.episode
         if self._planner is None:
             self._planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
-        if self._cost_to_go is None or self._cost_to_go[0] != (e.tx, e.ty):
-            self._cost_to_go = ((e.tx, e.ty), self._planner.cost_to_go((e.tx, e.ty)))
-        ctg = self._cost_to_go[1]
+        if e.cost_to_go is None:  # once per episode (episodes flown side by side keep their own)
+            e.cost_to_go = self._planner.cost_to_go((e.tx, e.ty))
+        ctg = e.cost_to_go
         state = int(self.motion.state_index(e.ix, e.iy, e.heading))
         motions = (ctg[self._planner.table[:, state]] == ctg[state] - 1) if ctg[state] > 0 else np.zeros(
             self.n_motion, bool)

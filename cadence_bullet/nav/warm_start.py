@@ -77,31 +77,45 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
         dones=np.array(rows["done"], np.float32), expert=np.stack(rows["expert"]))
 
 
-def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0) -> tuple[dict, np.ndarray]:
+def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, batch: int = 64
+                        ) -> tuple[dict, np.ndarray]:
     """DAgger (Ross et al. 2011) with the planner as the expert: fly ``model`` (greedy) on
     ``n_paths`` train paths (a seeded choice) and label every state it visits with the optimal
     motions from there, so that pre-training also sees the states a learner drifts into.
+
+    ``batch`` paths fly at once (one forward pass per step for all of them, the env's episode state
+    swapped in per path); the result is in path order whatever the batch (tested).
 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
-    idx = gen.permutation(len(paths))[:n_paths]
-    depth, vec, expert = [], [], []
-    for i in (int(k) for k in idx):
-        obs, _ = env.reset(options={"split": "train", "index": i})
-        done = False
-        while not done:
+    idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
+    labelled: dict[int, list] = {i: [] for i in idx}
+    pending, active = list(idx), []
+    while pending or active:
+        while pending and len(active) < batch:
+            i = pending.pop(0)
+            obs, _ = env.reset(options={"split": "train", "index": i})
+            active.append((i, env.episode, obs))
+        for i, episode, obs in active:
+            env.episode = episode
             optimal = env.optimal_actions()
             if optimal.any():  # not at the goal (nor cut off from it)
-                depth.append(obs["depth"])
-                vec.append(obs["vec"])
-                expert.append(optimal)
-            action, _ = model.predict(obs, deterministic=True)
+                labelled[i].append((obs["depth"], obs["vec"], optimal))
+        stacked = {k: np.stack([o[k] for _, _, o in active]) for k in active[0][2]}
+        actions, _ = model.predict(stacked, deterministic=True)
+        still = []
+        for (i, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
+            env.episode = episode
             obs, _, terminated, truncated, _ = env.step(int(action))
-            done = terminated or truncated
-    return {"depth": np.stack(depth), "vec": np.stack(vec)}, np.stack(expert)
+            if not (terminated or truncated):
+                still.append((i, episode, obs))
+        active = still
+    rows = [r for i in idx for r in labelled[i]]
+    return {"depth": np.stack([r[0] for r in rows]), "vec": np.stack([r[1] for r in rows])}, np.stack(
+        [r[2] for r in rows])
 
 
 def expert_cross_entropy(q: th.Tensor, expert: th.Tensor) -> th.Tensor:

@@ -386,3 +386,15 @@ def test_batched_evaluation_equals_path_by_path(nav_data, mode):
     one = evaluate_policy(model, env, "test", batch=1)
     many = evaluate_policy(model, env, "test", batch=16)
     assert one == many and len({len(r["actions"]) for r in one[1]}) > 3
+
+
+@pytest.mark.numerics
+def test_dagger_flies_paths_side_by_side_with_the_same_labels(nav_data):
+    from cadence_bullet.nav.warm_start import label_policy_states
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = _model(env)
+    one = label_policy_states(env, model, 12, seed=4, batch=1)
+    many = label_policy_states(env, model, 12, seed=4, batch=5)
+    assert all(np.array_equal(one[0][k], many[0][k]) for k in ("depth", "vec")) and np.array_equal(one[1], many[1])
