@@ -134,11 +134,12 @@ class DroneConfig:
 
     move_magnitudes_m: tuple[float, ...] = (2.0, 4.0, 8.0, 16.0, 32.0)
     """Magnitudes of strafe-right, strafe-left and forward moves, metres (multiples of the grid)."""
-    collision_threshold_m: float = 1.55
+    collision_threshold_m: float = 1.5
     """A step is refused when it would end closer than this to a surface ahead, metres. At
-    grid_res_m / 2 + safety_margin_m (+5 cm for the rays' sampling), live (ray) motion stops where
-    motion on the occupancy grid does."""
-    body_half_width_m: float = 1.55
+    grid_res_m / 2 + safety_margin_m the sensor refuses what the occupancy grid refuses; a step also
+    needs a free next cell in the grid (``KinematicDrone.free_steps``), which covers the thin things
+    the rays' sampling could miss, so no margin beyond the grid's is needed."""
+    body_half_width_m: float = 1.5
     """Half the width swept by the distance sensor's ray bundle, metres (same rule as above)."""
     range_max_m: float = 10.0
     """Maximum range of the distance sensor, metres."""
@@ -506,8 +507,8 @@ PRESETS: dict[str, Preset] = {
         name="paper",
         world=WorldConfig(size_m=480.0, grid_res_m=1.0, tile_m=80.0),
         camera=CameraConfig(width_px=256, height_px=144),
-        drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.05,
-                          body_half_width_m=1.05),
+        drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
+                          body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
