@@ -14,7 +14,7 @@ which itself keeps only the task (reward, time limit, the FIFO, where episodes c
 
 ``CacheBackend`` looks both up (the table of the live drone's free steps, computed once per world
 by :mod:`cadence_bullet.sim.moves`; the observation cache with the network's predictions): no
-PyBullet, no network, ~100,000 steps/s. ``LiveBackend`` flies the ray-tested drone in PyBullet,
+PyBullet, no network, ~75,000 steps/s. ``LiveBackend`` flies the ray-tested drone in PyBullet,
 renders the camera and runs the slimmable network on the image, quantised like the cache
 (centimetres), so that the same episode and actions give the same moves and observations.
 
@@ -84,6 +84,7 @@ class CacheBackend(_Perception):
 
     def __init__(self, cache_dir: str | Path, cfg: Preset, ground_truth: bool, model: str | None = None):
         from cadence_bullet.sim.moves import world_motion
+        from cadence_bullet.world.spec import world_checksum
 
         self.cache = Cache(cache_dir)
         g = self.cache.manifest["grid"]
@@ -94,8 +95,6 @@ class CacheBackend(_Perception):
             raise DatasetError(f"{Path(cache_dir) / 'manifest.json'}: its world {self.world_dir} is not there "
                                "(moved or deleted? rebuild the cache from the world folder)")
         self.world_sha256 = self.cache.manifest["world"]["world_json_sha256"]
-        from cadence_bullet.world.spec import world_checksum
-
         if world_checksum(self.world_dir) != self.world_sha256:
             raise DatasetError(f"{cache_dir}: built from another world than the one now at {self.world_dir} "
                                "(world.json changed); rebuild the cache")

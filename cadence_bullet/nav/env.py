@@ -287,3 +287,36 @@ class CadenceNavEnv(gym.Env):
         """Let a trainer own the schedule: set the highest unlocked level (an index into the
         non-empty levels); the env's own sampler then only draws 70 / 30 or uniform."""
         self.sampler.drive(unlocked)
+
+
+def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch: int = 1):
+    """Fly the paths ``indices`` of ``split`` with ``policy`` (``predict(obs, deterministic=True)``),
+    up to ``batch`` at once on the one env: each episode keeps its own state (``env.episode`` is
+    swapped in per path) and ``policy`` is asked once per step for every live episode (a batch of
+    stacked observations). With ``batch`` 1 this is the plain loop (reset, then predict and step).
+
+    Yields, while ``env.episode`` is that path's:
+        ("start", i, obs, info) after the reset; ("act", i, obs, None) before each action;
+        ("step", i, obs, info, action, done) after each step.
+    """
+    pending, active = list(indices), []
+    while pending or active:
+        while pending and len(active) < batch:
+            i = pending.pop(0)
+            obs, info = env.reset(options={"split": split, "index": i})
+            active.append((i, env.episode, obs))
+            yield "start", i, obs, info
+        for i, episode, obs in active:
+            env.episode = episode
+            yield "act", i, obs, None
+        stacked = {k: np.stack([o[k] for _, _, o in active]) for k in active[0][2]}
+        actions, _ = policy.predict(stacked if batch > 1 else active[0][2], deterministic=True)
+        still = []
+        for (i, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
+            env.episode = episode
+            obs, _, terminated, truncated, info = env.step(int(action))
+            done = bool(terminated or truncated)
+            yield "step", i, obs, info, int(action), done
+            if not done:
+                still.append((i, episode, obs))
+        active = still

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cadence_bullet.nav.env import CadenceNavEnv
+from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 
 
 def fifo_depth(obs: dict) -> float | None:
@@ -36,32 +36,6 @@ def _finish(rec: dict, info: dict) -> None:
     rec.update(success=bool(info["is_success"]), steps=info["steps"], reason=info["termination_reason"])
 
 
-def _batched(model, env: CadenceNavEnv, split: str, chosen: list[int], batch: int) -> list[dict]:
-    """Up to ``batch`` episodes at once on one env (its episode state swapped in per step), one
-    forward pass of the model per step for every live episode."""
-    paths = env.paths[split]
-    pending, active, done = list(chosen), [], {}
-    while pending or active:
-        while pending and len(active) < batch:
-            i = pending.pop(0)
-            obs, info = env.reset(options={"split": split, "index": i})
-            active.append((_new_record(env, paths, i, obs, info), env.episode, obs))
-        stacked = {k: np.stack([o[k] for _, _, o in active]) for k in active[0][2]}
-        actions, _ = model.predict(stacked, deterministic=True)
-        still = []
-        for (rec, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
-            env.episode = episode
-            obs, _, terminated, truncated, info = env.step(int(action))
-            _add_step(rec, action, obs, info)
-            if terminated or truncated:
-                _finish(rec, info)
-                done[rec["path"]] = rec
-            else:
-                still.append((rec, episode, obs))
-        active = still
-    return [done[i] for i in chosen]
-
-
 def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None,
                     batch: int = 64) -> tuple[dict, list]:
     """Run ``model`` (anything with ``predict(obs, deterministic=True)``) on the split's paths.
@@ -80,21 +54,18 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
     # path sets are stored level by level: a subset is spread evenly so that it keeps every level
     chosen = np.linspace(0, len(paths) - 1, n).round().astype(int) if n < len(paths) else np.arange(n)
     chosen = [int(k) for k in chosen]
-    if batch > 1 and hasattr(model, "policy") and env.pose_sensor.noiseless:
-        records = _batched(model, env, split, chosen, batch)
-    else:
-        records = []
-        for i in chosen:
-            obs, info = env.reset(options={"split": split, "index": i})
-            rec = _new_record(env, paths, i, obs, info)
-            done = False
-            while not done:
-                action, _ = model.predict(obs, deterministic=True)
-                obs, _, terminated, truncated, info = env.step(int(action))
-                done = terminated or truncated
-                _add_step(rec, action, obs, info)
-            _finish(rec, info)
-            records.append(rec)
+    # baselines read the env or draw from a generator, and a noisy sensor draws per step: one at a time
+    side_by_side = batch if hasattr(model, "policy") and env.pose_sensor.noiseless else 1
+    records: dict[int, dict] = {}
+    for event, i, obs, info, *step in fly_paths(env, model, split, chosen, side_by_side):
+        if event == "start":
+            records[i] = _new_record(env, paths, i, obs, info)
+        elif event == "step":
+            action, done = step
+            _add_step(records[i], action, obs, info)
+            if done:
+                _finish(records[i], info)
+    records = [records[i] for i in chosen]
     levels = sorted({r["level"] for r in records})
     summary = {"split": split, "paths": n, "success_rate": float(np.mean([r["success"] for r in records])),
                "success_per_level": {lv: float(np.mean([r["success"] for r in records if r["level"] == lv]))

@@ -28,9 +28,7 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
             "cache": str(Path(b.cache.folder).resolve()), "paths": str(Path(env.paths_dir).resolve()),
             "inputs": {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
                        "moves": b.moves_key, "paths_request": env.paths_request,
-                       "predictions": None if b.ground_truth else b.model_sha},
-            # kept at the top level for readers of schema 1 (report, older tools)
-            "nav": cfg.to_dict()["nav"], "energy": cfg.energy.profile}
+                       "predictions": None if b.ground_truth else b.model_sha}}
 
 
 def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Preset, dict]:

@@ -18,7 +18,7 @@ import numpy as np
 import torch as th
 
 from cadence_bullet.data.planning import Planner
-from cadence_bullet.nav.env import CadenceNavEnv
+from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 
 
 @dataclass
@@ -93,26 +93,11 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
     labelled: dict[int, list] = {i: [] for i in idx}
-    pending, active = list(idx), []
-    while pending or active:
-        while pending and len(active) < batch:
-            i = pending.pop(0)
-            obs, _ = env.reset(options={"split": "train", "index": i})
-            active.append((i, env.episode, obs))
-        for i, episode, obs in active:
-            env.episode = episode
+    for event, i, obs, *_ in fly_paths(env, model, "train", idx, batch):
+        if event == "act":
             optimal = env.optimal_actions()
             if optimal.any():  # not at the goal (nor cut off from it)
                 labelled[i].append((obs["depth"], obs["vec"], optimal))
-        stacked = {k: np.stack([o[k] for _, _, o in active]) for k in active[0][2]}
-        actions, _ = model.predict(stacked, deterministic=True)
-        still = []
-        for (i, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
-            env.episode = episode
-            obs, _, terminated, truncated, _ = env.step(int(action))
-            if not (terminated or truncated):
-                still.append((i, episode, obs))
-        active = still
     rows = [r for i in idx for r in labelled[i]]
     return {"depth": np.stack([r[0] for r in rows]), "vec": np.stack([r[1] for r in rows])}, np.stack(
         [r[2] for r in rows])
