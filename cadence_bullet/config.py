@@ -322,20 +322,27 @@ class DQNConfig:
     them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
     total_timesteps: int = 100000
     """Environment steps to train for."""
-    learning_rate: float = 1e-4
-    """Adam learning rate."""
+    learning_rate: float = 3e-4
+    """Adam learning rate (for batch 256; 1e-4 was the rate of batch 32, scaled by the square root
+    of the batch ratio)."""
     gamma: float = 0.95
     """Discount factor (the reference release: 0.99)."""
     buffer_size: int = 100000
     """Replay buffer transitions."""
-    batch_size: int = 32
+    n_envs: int = 16
+    """Envs stepped side by side (one process, SB3's DummyVecEnv: the cached env is cheap, the
+    per-step overhead is the policy's forward pass, which is batched over the envs)."""
+    batch_size: int = 256
     """Transitions per gradient step."""
     learning_starts: int = 1000
     """Steps of random actions before learning."""
     train_freq: int = 4
-    """Environment steps between gradient steps."""
-    target_update_interval: int = 1000
-    """Steps between target-network updates."""
+    """Steps of every env between rounds of gradient steps (a round follows train_freq x n_envs
+    transitions)."""
+    gradient_steps: int = 1
+    """Gradient steps per round; ``replay_ratio`` gives the transitions sampled per transition."""
+    target_update_interval: int = 2000
+    """Transitions between target-network updates."""
     exploration_steps: int = 30000
     """Steps over which epsilon falls from 1 to exploration_final_eps."""
     exploration_initial_eps: float = 0.2
@@ -344,6 +351,13 @@ class DQNConfig:
     """Final epsilon."""
     net_arch: tuple[int, ...] = (128, 128, 128)
     """Hidden layers of the Q head after the features extractor."""
+    cnn_channels: tuple[int, int, int] = (16, 32, 64)
+    """Filters of the three conv layers of the features extractor (NatureCNN's: 32, 64, 64). Half
+    of NatureCNN's in the first two layers trains about 1.7x faster on 36 x 64 maps; the last
+    layer's 64 keep the 256 features NatureCNN's flatten gives (16-32-32 lost 4-8 points of warm
+    start test success)."""
+    cnn_features: int = 256
+    """Width of the linear layer after the conv layers."""
     depth_encoding: Literal["linear", "inverse"] = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
     checkpoint_steps: int = 50000
@@ -351,11 +365,19 @@ class DQNConfig:
     preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
 
     def __post_init__(self) -> None:
-        _check(self.total_timesteps > 0 and self.batch_size > 0 and self.buffer_size > 0, "dqn sizes must be > 0")
+        _check(min(self.total_timesteps, self.batch_size, self.buffer_size, self.n_envs, self.train_freq,
+                   self.gradient_steps, self.cnn_features, *self.cnn_channels) > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")
         _check(0 <= self.exploration_final_eps <= self.exploration_initial_eps <= 1,
                "dqn: 0 <= exploration_final_eps <= exploration_initial_eps <= 1")
+
+    @property
+    def replay_ratio(self) -> float:
+        """Transitions sampled for gradient steps per environment transition: 4 with the quick
+        defaults (16 envs, batch 256 every 4 steps of each); 8 for one env with batch 32 every 4
+        steps (the set-up before, and the paper preset's)."""
+        return self.batch_size * self.gradient_steps / (self.train_freq * self.n_envs)
 
 
 @dataclass(frozen=True)
@@ -513,7 +535,8 @@ PRESETS: dict[str, Preset] = {
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,
-                      exploration_initial_eps=1.0),
+                      exploration_initial_eps=1.0, n_envs=1, batch_size=32, target_update_interval=1000,
+                      cnn_channels=(32, 64, 64)),
         curriculum=CurriculumConfig(burn_in_episodes=10000, level_up_episodes=10000, level_up_success=0.0),
         validation=ValidationConfig(val_every_episodes=10000, val_paths=1000, patience=10),
         warm_start=WarmStartConfig(demo_paths=0),

@@ -41,6 +41,8 @@ def test_unknown_key_is_named(tmp_path):
     ({"camera": {"depth_kind": "radial"}}, "camera.depth_kind"),
     ({"camera": {"width_px": 2.5}}, "camera.width_px: expected an integer"),
     ({"world": 3}, "world: expected a mapping"),
+    ({"dqn": {"n_envs": 0}}, "dqn sizes must be > 0"),
+    ({"dqn": {"cnn_channels": [16, 0, 32]}}, "dqn sizes must be > 0"),
 ])
 def test_bad_values_are_rejected(overrides, match):
     with pytest.raises(ConfigError, match=match):
@@ -78,3 +80,11 @@ def test_default_folders_in_one_place(capsys):
     assert folders.main(["paths", "quick", "7"]) == 0
     assert capsys.readouterr().out.strip() == "worlds/quick-7/paths"
     assert folders.main(["nothing", "quick", "7"]) == 2
+
+
+def test_replay_ratio_of_the_training_set_ups():
+    """Transitions sampled per environment transition: the quick defaults (16 envs, batch 256 every
+    4 steps of each) and the paper preset's one env with batch 32 every 4 steps."""
+    assert get_preset("quick").dqn.replay_ratio == 256 / (4 * 16) == 4
+    paper = get_preset("paper").dqn
+    assert paper.replay_ratio == 8 and paper.n_envs == 1 and paper.cnn_channels == (32, 64, 64)

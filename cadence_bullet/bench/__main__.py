@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env} [--json]"""
+"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env} [--json] (env: [--no-policy])"""
 
 from __future__ import annotations
 
@@ -19,6 +19,9 @@ def main(argv: list[str] | None = None) -> int:
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
+        if name == "env":
+            s.add_argument("--no-policy", action="store_true",
+                           help="skip training one quick policy with the defaults (about 5 minutes)")
     args = parser.parse_args(argv)
     if args.what == "world":
         from cadence_bullet.bench.world import run
@@ -35,7 +38,8 @@ def main(argv: list[str] | None = None) -> int:
     from cadence_bullet.errors import CadenceError
 
     try:
-        result = run(seed=args.seed, log=(lambda *a: None) if args.json else print)
+        extra = {"policy": not args.no_policy} if args.what == "env" else {}
+        result = run(seed=args.seed, log=(lambda *a: None) if args.json else print, **extra)
     except CadenceError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,8 +1,9 @@
 """Env benchmark: random-policy steps per second of the cached env in one process, and training
 steps per second of the double DQN on it (the gradient step bounds training), and the live
 backend's (PyBullet drone and camera, the depth network in the loop) for the same random policy.
-Also evaluation paths per second, one path at a time and batched. Needs a built quick world, cache
-with predictions and episode sets (``make demo``)."""
+Also evaluation paths per second, one path at a time and batched, and one quick ground-truth
+policy trained with the defaults in a child process: its warm-start, RL and test seconds and its
+peak memory. Needs a built quick world, cache with predictions and episode sets (``make demo``)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import time
 import numpy as np
 
 from cadence_bullet import folders
-from cadence_bullet.config import get_preset
+from cadence_bullet.config import DQNConfig, get_preset
 from cadence_bullet.errors import DatasetError
 
 
@@ -33,8 +34,51 @@ def _random_steps_per_s(env, seconds: float, warm_up: int) -> float:
     return round(n / (time.perf_counter() - t), 1)
 
 
-def run(seed: int = 7, log=print) -> dict:
+BASELINE_DQN = DQNConfig(n_envs=1, batch_size=32, train_freq=4, gradient_steps=1, learning_rate=1e-4,
+                         target_update_interval=1000, cnn_channels=(32, 64, 64))
+"""The training set-up before the fast defaults: one env, batch 32 every 4 steps, NatureCNN's filters."""
+
+
+def _train_steps_per_s(cfg, d: DQNConfig, cache, paths) -> tuple[float, object]:
+    """Env transitions/s of plain double-DQN training (no warm start) with the ``dqn`` section ``d``
+    (a 20,000-transition buffer), over 8,000 transitions after 2,000 of warm-up."""
     from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.env import training_envs
+
+    d = dataclasses.replace(d, learning_starts=500, buffer_size=20000)
+    plain = dataclasses.replace(cfg, dqn=d, warm_start=dataclasses.replace(cfg.warm_start, demo_paths=0))
+    model = make_model(training_envs(cache, paths, plain, mode="adaptive", seed=0), plain, seed=0)
+    model.learn(2000)
+    t = time.perf_counter()
+    model.learn(8000, reset_num_timesteps=False)
+    return round(8000 / (time.perf_counter() - t), 1), model
+
+
+def _one_policy(seed: int) -> dict:
+    """Train one quick ground-truth policy with the defaults (warm start, RL, test) in a child
+    process (so that its peak memory is its own), into a temporary folder; its timing.json and
+    test success."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    world = folders.world("quick", seed)
+    with tempfile.TemporaryDirectory() as tmp:
+        started = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "cadence_bullet.cli", "train", "--preset", "quick", "--world",
+                        str(world), "--mode", "ground_truth", "--seed", "0", "--out", tmp], check=True,
+                       stdout=subprocess.DEVNULL)
+        total = time.perf_counter() - started
+        timing = json.loads((Path(tmp) / "timing.json").read_text())
+        test = json.loads((Path(tmp) / "test.json").read_text())["summary"]
+    return {"warm_start_s": timing["pretrain_s"], "warm_start_phases_s": timing.get("pretrain_phases_s"),
+            "policy_rl_s": timing["rl_s"], "policy_test_s": timing["test_s"], "policy_total_s": round(total, 1),
+            "peak_rss_gb": timing["peak_rss_gb"], "policy_test_success": test["success_rate"]}
+
+
+def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     from cadence_bullet.nav.env import CadenceNavEnv
 
     cfg = get_preset("quick")
@@ -51,15 +95,12 @@ def run(seed: int = 7, log=print) -> dict:
     out["live_env_steps_per_s"] = _random_steps_per_s(live, 5.0, warm_up=20)
     live.backend.close()
     out["env_steps_per_s"] = out["env_steps_per_s_adaptive"]
-    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0)
-    d = dataclasses.replace(cfg.dqn, learning_starts=500, buffer_size=20000, batch_size=32, train_freq=4,
-                            net_arch=(128, 128, 128))
-    plain = dataclasses.replace(cfg, dqn=d, warm_start=dataclasses.replace(cfg.warm_start, demo_paths=0))
-    model = make_model(env, plain, seed=0)  # the plain double DQN, no warm start
-    model.learn(1000)
-    t = time.perf_counter()
-    model.learn(4000, reset_num_timesteps=False)
-    out["train_env_steps_per_s"] = round(4000 / (time.perf_counter() - t), 1)
+    # training throughput: today's set-up (the baseline) and the quick defaults, same process
+    for key, d in (("baseline", BASELINE_DQN), ("default", cfg.dqn)):
+        steps_per_s, model = _train_steps_per_s(cfg, d, cache, paths)
+        suffix = "_baseline" if key == "baseline" else ""
+        out[f"train_env_steps_per_s{suffix}"], out[f"replay_ratio{suffix}"] = steps_per_s, d.replay_ratio
+    out["train_speedup"] = round(out["train_env_steps_per_s"] / out["train_env_steps_per_s_baseline"], 2)
     # evaluation: 200 test paths one at a time, then 64 at a time (one forward pass per step)
     from cadence_bullet.nav.evaluate import evaluate_policy
 
@@ -77,8 +118,16 @@ def run(seed: int = 7, log=print) -> dict:
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
     log(f"live env (PyBullet drone and camera, depth network in the loop): {out['live_env_steps_per_s']:.0f} "
         f"steps/s; the cache is {out['env_steps_per_s'] / out['live_env_steps_per_s']:.0f}x faster")
-    log(f"double DQN training (train_freq 4, batch 32): {out['train_env_steps_per_s']:.0f} env steps/s")
+    log(f"double DQN training: {out['train_env_steps_per_s_baseline']:.0f} env steps/s with one env, batch 32 "
+        f"every 4 steps, NatureCNN (replay ratio {out['replay_ratio_baseline']:g}); "
+        f"{out['train_env_steps_per_s']:.0f} with the quick defaults (replay ratio {out['replay_ratio']:g}): "
+        f"{out['train_speedup']:.2f}x (target 2,000 steps/s and 5x)")
     log(f"evaluation, 200 test paths: {out['eval_paths_per_s_batch1']:.1f} paths/s one at a time, "
         f"{out['eval_paths_per_s']:.1f} batched ({out['eval_paths_per_s'] / out['eval_paths_per_s_batch1']:.1f}x; "
         f"same actions on {out['eval_batched_same_actions']:.1%} of the paths; target 50 paths/s)")
+    if policy:
+        out.update(_one_policy(seed))
+        log(f"one quick ground-truth policy with the defaults: {out['policy_total_s']:.0f} s in all (warm start "
+            f"{out['warm_start_s']:.0f} s, target 180; RL {out['policy_rl_s']:.0f} s; test {out['policy_test_s']:.0f} "
+            f"s), test success {out['policy_test_success']:.1%}, peak memory {out['peak_rss_gb']:.2f} GB (target 4)")
     return out

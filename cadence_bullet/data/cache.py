@@ -200,12 +200,20 @@ class Cache:
     def array(self, name: str) -> list[np.ndarray]:
         """The memory-mapped chunk arrays of ``name`` ('rgb', 'depth', or a prediction)."""
         if name not in self._maps:
-            files = [self.folder / "chunks" / f"{chunk_name(k)}.{name}.npy" for k in range(self.manifest["n_chunks"])]
-            missing = [f for f in files if not f.is_file()]
-            if missing:
-                raise DatasetError(f"{missing[0]}: missing (cache array {name!r} not built)")
-            self._maps[name] = [np.load(f, mmap_mode="r") for f in files]
+            self._maps[name] = [np.load(self._chunk_file(name, k), mmap_mode="r")
+                                for k in range(self.manifest["n_chunks"])]
         return self._maps[name]
+
+    def _chunk_file(self, name: str, k: int) -> Path:
+        f = self.folder / "chunks" / f"{chunk_name(k)}.{name}.npy"
+        if not f.is_file():
+            raise DatasetError(f"{f}: missing (cache array {name!r} not built)")
+        return f
+
+    def read_chunk(self, name: str, k: int) -> np.ndarray:
+        """Chunk ``k`` of array ``name`` read into memory (no mapping kept: a caller that converts
+        each chunk once does not keep the file's pages resident)."""
+        return np.load(self._chunk_file(name, k))
 
     def locate(self, ix: int, iy: int, heading: int) -> tuple[int, int]:
         """(chunk, row) of a view; raises DatasetError for an occupied or out-of-map cell."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,6 +33,19 @@ class BFSResult:
     action: np.ndarray
 
 
+GOAL_CACHE = 256
+"""Targets whose cost-to-go a Planner remembers (100 kB each on quick)."""
+
+
+def by_target(indices, targets: np.ndarray) -> list[int]:
+    """``indices`` reordered so that paths of one target are neighbours (stable: ties keep their
+    order); ``targets`` is the (N, 2) target cells of the whole path set."""
+    indices = [int(i) for i in indices]
+    t = np.asarray(targets)[indices]
+    order = np.lexsort((np.arange(len(indices)), t[:, 1], t[:, 0])) if indices else []
+    return [indices[k] for k in order]
+
+
 class Planner:
     """Args:
         motion: the grid motion model.
@@ -47,6 +61,7 @@ class Planner:
         self.table = motion.transition_table()
         self._succ = None
         self._pred = None
+        self._goal_ctg: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
         r = int(math.floor(goal_radius_m / grid_res_m + 1e-9))
         self.goal_offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1)
                                       if (dx * dx + dy * dy) * grid_res_m**2 <= goal_radius_m**2 + 1e-9])
@@ -190,11 +205,26 @@ class Planner:
         while len(frontier) and (max_actions is None or level < max_actions):
             starts, counts = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
             offsets = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(int(counts.sum()))
-            cand = np.unique(src[offsets])
-            frontier = cand[ctg[cand] < 0]
+            cand = src[offsets]
             level += 1
-            ctg[frontier] = level
+            ctg[cand[ctg[cand] < 0]] = level
+            # the new states once each, in order (a scan of the states beats np.unique's hashing)
+            frontier = np.flatnonzero(ctg == level).astype(np.int32)
         return ctg
+
+    def goal_cost_to_go(self, target: tuple[int, int]) -> np.ndarray:
+        """``cost_to_go(target)``, remembered (read-only) for the last ``GOAL_CACHE`` targets: paths
+        flown grouped by target (:func:`by_target`) search once per target."""
+        key = (int(target[0]), int(target[1]))
+        if key in self._goal_ctg:
+            self._goal_ctg.move_to_end(key)
+        else:
+            ctg = self.cost_to_go(key)
+            ctg.flags.writeable = False
+            self._goal_ctg[key] = ctg
+            if len(self._goal_ctg) > GOAL_CACHE:
+                self._goal_ctg.popitem(last=False)
+        return self._goal_ctg[key]
 
     def path_to(self, bfs: BFSResult, goal_state: int) -> tuple[list[int], list[int]]:
         """Actions and visited states (start first) from the BFS start to goal_state."""

@@ -29,19 +29,21 @@ def model_class(cfg: Preset) -> type:
 
 def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | None = None):
     """The model of ``cfg`` (its ``dqn`` and ``dqfd`` sections) on ``env`` (a CadenceNavEnv or a
-    VecEnv of them): the depth-stack CNN features extractor, SB3's MultiInputPolicy, exploration
-    over ``dqn.exploration_steps``."""
+    VecEnv of them, :func:`cadence_bullet.nav.env.training_envs`): the depth-stack CNN features
+    extractor, SB3's MultiInputPolicy, exploration over ``dqn.exploration_steps`` transitions."""
     cls, d, q = model_class(cfg), cfg.dqn, cfg.dqfd
     extra = ({"demo_fraction": q.demo_in_batch, "demo_margin": q.demo_margin, "demo_weight": q.demo_margin_weight}
              if cls is DQfD else {})
     return cls("MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
                learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,
-               target_update_interval=d.target_update_interval,
+               gradient_steps=d.gradient_steps, target_update_interval=d.target_update_interval,
                exploration_fraction=min(1.0, d.exploration_steps / d.total_timesteps),
                exploration_initial_eps=d.exploration_initial_eps, exploration_final_eps=d.exploration_final_eps,
                seed=seed, verbose=0, tensorboard_log=None if tensorboard_log is None else str(tensorboard_log),
                policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch),
-                              "features_extractor_kwargs": {"depth_encoding": d.depth_encoding}}, **extra)
+                              "features_extractor_kwargs": {"depth_encoding": d.depth_encoding,
+                                                            "channels": tuple(d.cnn_channels),
+                                                            "cnn_dim": d.cnn_features}}, **extra)
 
 
 def load_model(path: str | Path, class_name: str = "DQfD", env=None):

@@ -129,8 +129,8 @@ class CacheBackend(_Perception):
         if rho == 0:
             return np.zeros(self.policy_hw, np.uint8)
         k, r = self.cache.locate(ix, iy, heading)
-        if (k, rho) not in self._maps:
-            self._maps[(k, rho)] = policy_depth(self.cache.array(self.array_name(rho))[k], *self.policy_hw)
+        if (k, rho) not in self._maps:  # read, not mapped: only the policy-resolution maps stay in memory
+            self._maps[(k, rho)] = policy_depth(self.cache.read_chunk(self.array_name(rho), k), *self.policy_hw)
         return self._maps[(k, rho)][r]
 
 

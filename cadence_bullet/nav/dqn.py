@@ -19,8 +19,9 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 
 class DepthStackExtractor(BaseFeaturesExtractor):
-    """NatureCNN (32-64-64 filters, 8/4, 4/2, 3/1) over the tau depth maps -> cnn_dim, concatenated
-    with the pose vector. The flatten size comes from one trial forward pass.
+    """NatureCNN's layout (kernels and strides 8/4, 4/2, 3/1; ``channels`` filters, NatureCNN's
+    32-64-64 by default) over the tau depth maps -> cnn_dim, concatenated with the pose vector. The
+    flatten size comes from one trial forward pass.
 
     SB3 scales uint8 image boxes to [0, 1] before the extractor (``normalize_images=True``, its
     default); pass ``scale_depth=True`` when the policy is built with ``normalize_images=False``.
@@ -31,14 +32,15 @@ class DepthStackExtractor(BaseFeaturesExtractor):
     """
 
     def __init__(self, observation_space: spaces.Dict, cnn_dim: int = 256, scale_depth: bool = False,
-                 depth_encoding: str = "linear"):
+                 depth_encoding: str = "linear", channels: tuple[int, int, int] = (32, 64, 64)):
         depth, vec = observation_space["depth"], observation_space["vec"]
         super().__init__(observation_space, features_dim=cnn_dim + int(np.prod(vec.shape)))
         c, h, w = depth.shape
         k1, k2 = (8, 4) if min(h, w) >= 36 else (4, 2)  # small maps: smaller first kernel and stride
+        c1, c2, c3 = channels
         self.cnn = th.nn.Sequential(
-            th.nn.Conv2d(c, 32, k1, k2), th.nn.ReLU(), th.nn.Conv2d(32, 64, 4, 2), th.nn.ReLU(),
-            th.nn.Conv2d(64, 64, 3, 1), th.nn.ReLU(), th.nn.Flatten())
+            th.nn.Conv2d(c, c1, k1, k2), th.nn.ReLU(), th.nn.Conv2d(c1, c2, 4, 2), th.nn.ReLU(),
+            th.nn.Conv2d(c2, c3, 3, 1), th.nn.ReLU(), th.nn.Flatten())
         with th.no_grad():
             n = self.cnn(th.zeros(1, c, h, w)).shape[1]
         self.linear = th.nn.Sequential(th.nn.Linear(n, cnn_dim), th.nn.ReLU())

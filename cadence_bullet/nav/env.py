@@ -39,6 +39,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
@@ -95,7 +96,7 @@ class CadenceNavEnv(gym.Env):
         seed: seed of the curriculum sampler.
         model: which model's predictions to use (its 16-hex sha in the cache manifest); default the
             latest added.
-        backend: 'cache' or 'live'.
+        backend: 'cache' or 'live', or a CacheBackend to share (it holds no episode state).
         world_dir, model_dir: the live backend's world and depth network; default the ones the
             cache was built from (cache_dir may then be None).
     """
@@ -104,14 +105,18 @@ class CadenceNavEnv(gym.Env):
 
     def __init__(self, cache_dir: str | Path | None, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
                  static_rho: float = 1.0, split: str = "train", seed: int = 0, curriculum: dict | None = None,
-                 model: str | None = None, backend: str = "cache", world_dir: str | Path | None = None,
+                 model: str | None = None, backend: str | CacheBackend = "cache", world_dir: str | Path | None = None,
                  model_dir: str | Path | None = None):
         super().__init__()
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
         gt = mode == "ground_truth"
-        if backend == "cache":
+        if isinstance(backend, CacheBackend):  # shared by envs stepped side by side (training_envs)
+            if backend.ground_truth != gt:
+                raise ConfigError(f"a shared backend of ground_truth={backend.ground_truth} for mode {mode!r}")
+            self.backend = backend
+        elif backend == "cache":
             self.backend = CacheBackend(cache_dir, cfg, gt, model)
         elif backend == "live":
             if world_dir is None or (model_dir is None and not gt):  # the cache's world and model
@@ -223,18 +228,24 @@ class CadenceNavEnv(gym.Env):
         """(n_actions,) bool: the actions that start a shortest path (fewest actions, the planner's
         motion model) from the current state to the goal; every width of an optimal motion counts.
         All False at the goal or where the goal cannot be reached."""
-        from cadence_bullet.data.planning import Planner
-
         e = self.episode
-        if self._planner is None:
-            self._planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
         if e.cost_to_go is None:  # once per episode (episodes flown side by side keep their own)
-            e.cost_to_go = self._planner.cost_to_go((e.tx, e.ty))
+            e.cost_to_go = self.planner.goal_cost_to_go((e.tx, e.ty))
         ctg = e.cost_to_go
         state = int(self.motion.state_index(e.ix, e.iy, e.heading))
-        motions = (ctg[self._planner.table[:, state]] == ctg[state] - 1) if ctg[state] > 0 else np.zeros(
+        motions = (ctg[self.planner.table[:, state]] == ctg[state] - 1) if ctg[state] > 0 else np.zeros(
             self.n_motion, bool)
         return np.tile(motions, len(self.rhos) if self.mode == "adaptive" else 1)
+
+    @property
+    def planner(self):
+        """The planner on this env's motion model (built on first use; it remembers recent
+        targets' cost-to-go)."""
+        from cadence_bullet.data.planning import Planner
+
+        if self._planner is None:
+            self._planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
+        return self._planner
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
         """World (x, y) metres of a cell centre."""
@@ -320,3 +331,20 @@ def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch:
             if not done:
                 still.append((i, episode, obs))
         active = still
+
+
+def training_envs(cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
+                  static_rho: float = 1.0, seed: int = 0, model: str | None = None) -> DummyVecEnv:
+    """``cfg.dqn.n_envs`` cache envs in one process (SB3's DummyVecEnv), sharing one backend (the
+    policy-resolution maps are built once, not once per env). Env k's curriculum sampler starts from
+    seed + 1000 k (SB3 reseeds env k with its seed + k when it seeds the model); ``envs[0]`` is the
+    one the warm start flies."""
+    first = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=model)
+
+    def make(k: int):
+        if k == 0:
+            return lambda: first
+        return lambda: CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
+                                     seed=seed + 1000 * k, model=model, backend=first.backend)
+
+    return DummyVecEnv([make(k) for k in range(cfg.dqn.n_envs)])

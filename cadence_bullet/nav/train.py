@@ -13,8 +13,12 @@ Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``
 resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
 ``pretrained.zip`` (the warm start: a kill before the first checkpoint resumes from it);
 ``best_model.zip`` (best validation success, the warm start included); ``validation.json``;
-``test.json`` (the best model on the test paths); ``timing.json`` (wall seconds: pre-training, RL
-summed over resumes, test); ``tb/`` (rollout/, train/, eval/, curriculum/).
+``test.json`` (the best model on the test paths); ``timing.json`` (wall seconds: pre-training and
+its phases, RL summed over resumes, test; the peak resident memory, GB); ``tb/`` (rollout/,
+train/, eval/, curriculum/).
+
+RL steps ``dqn.n_envs`` envs side by side (:func:`cadence_bullet.nav.env.training_envs`), with
+``dqn.gradient_steps`` of batch ``dqn.batch_size`` every ``dqn.train_freq`` steps of each env.
 """
 
 from __future__ import annotations
@@ -30,21 +34,30 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.fsutil import atomic_write_json
 from cadence_bullet.nav.algorithms import load_model, make_model
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
-from cadence_bullet.nav.env import CadenceNavEnv
+from cadence_bullet.nav.env import CadenceNavEnv, training_envs
 from cadence_bullet.nav.evaluate import evaluate_policy
 from cadence_bullet.nav.run import run_record
 from cadence_bullet.nav.warm_start import collect_demonstrations, warm_start
 
 
 class _Checkpoint(BaseCallback):
+    """A resumable checkpoint every ``every`` transitions (n_envs arrive per step)."""
+
     def __init__(self, out: Path, every: int, schedule: CurriculumSampler, validation: ValidationCallback):
         super().__init__()
         self.out, self.every, self.schedule, self.validation = out, every, schedule, validation
 
     def _on_step(self) -> bool:
-        if self.num_timesteps % self.every == 0:
+        if self.num_timesteps // self.every > (self.num_timesteps - self.training_env.num_envs) // self.every:
             save_checkpoint(self.out, self.model, self.schedule, self.validation)
         return True
+
+
+def peak_rss_gb() -> float:
+    """This process's peak resident memory so far, GB (Linux reports KiB)."""
+    import resource
+
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20, 2)
 
 
 def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: ValidationCallback) -> None:
@@ -64,8 +77,10 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     out = Path(out)
     d = cfg.dqn
     # the envs check the inputs (cache, paths, one world) before anything is written to the run folder
-    env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
-    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1)
+    vec = training_envs(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
+    env = vec.envs[0]  # the warm start's
+    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1,
+                             backend=env.backend)
     out.mkdir(parents=True, exist_ok=True)
     config = run_record(cfg, mode, static_rho, seed, env)
     if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured
@@ -82,7 +97,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience)
     if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
         resume_rl = (out / "checkpoint.zip").is_file()
-        model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], env)
+        model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], vec)
         reset = not resume_rl
         if resume_rl:
             if model.num_timesteps < d.total_timesteps:  # a finished run needs no buffer to be tested again
@@ -92,11 +107,12 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             v = state["validation"]
             validation.restore(v["episodes"], v["best"], v["bad"], v["history"])
     else:
-        model = make_model(env, cfg, seed, tensorboard_log=out / "tb")
+        model = make_model(vec, cfg, seed, tensorboard_log=out / "tb")
         reset = True
         if w.demo_paths > 0:  # warm start on A* demonstrations before any RL
             pre = warm_start(model, env, cfg, seed)
             timing["pretrain_s"] = pre["seconds"]
+            timing["pretrain_phases_s"] = pre["phases_s"]
             config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
             model.save(out / "pretrained.tmp.zip")
@@ -116,10 +132,11 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         timing["rl_s"] = round(timing.get("rl_s", 0.0) + time.perf_counter() - started, 1)  # over every resume
     atomic_write_json(out / "validation.json", validation.history)
     best_zip = out / "best_model.zip"
-    best = load_model(best_zip, config["model_class"], env) if best_zip.is_file() else model
+    best = load_model(best_zip, config["model_class"], vec) if best_zip.is_file() else model
     started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
     timing["test_s"] = round(time.perf_counter() - started, 1)
+    timing["peak_rss_gb"] = max(timing.get("peak_rss_gb", 0.0), peak_rss_gb())  # over every resume
     atomic_write_json(out / "timing.json", timing)
     atomic_write_json(out / "test.json", {"summary": test_summary, "paths": records})
     return {"timesteps": model.num_timesteps, "validations": len(validation.history),

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch as th
 
-from cadence_bullet.data.planning import Planner
+from cadence_bullet.data.planning import by_target
 from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 
 
@@ -47,21 +47,25 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
     optimal action of a state is expert, else only the one on the stored path."""
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
-    idx = gen.permutation(len(paths))[:n_paths]
-    planner = Planner(env.motion, env.res, env.cfg.paths.goal_radius_m)
+    idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
+    planner = env.planner
     table, n_motion, n_rho = planner.table, env.n_motion, len(env.rhos) if env.mode == "adaptive" else 1
-    rows: dict[str, list] = {k: [] for k in ("depth", "vec", "a", "r", "next_depth", "next_vec", "done", "expert")}
-    for i in (int(k) for k in idx):
+    # each path's width draws come from the generator in path order, whatever order they are flown in
+    widths = {i: gen.integers(n_rho, size=int(paths.length[i])) for i in idx}
+    keys = ("depth", "vec", "a", "r", "next_depth", "next_vec", "done", "expert")
+    per_path: dict[int, dict[str, list]] = {}
+    for i in by_target(idx, paths.target):  # one search per target
+        rows = per_path[i] = {k: [] for k in keys}
         obs, _ = env.reset(options={"split": "train", "index": i})
-        ctg = planner.cost_to_go(tuple(int(v) for v in paths.target[i]), int(paths.length[i])) if all_optimal else None
-        for a in paths.actions_of(i):
+        ctg = planner.goal_cost_to_go(tuple(int(v) for v in paths.target[i])) if all_optimal else None
+        for step, a in enumerate(paths.actions_of(i)):
             e = env.episode
             state = int(env.motion.state_index(e.ix, e.iy, e.heading))
             if ctg is None:
                 motion_ok = np.arange(n_motion) == a
             else:
                 motion_ok = ctg[table[:, state]] == ctg[state] - 1
-            action = int(a) + n_motion * int(gen.integers(n_rho))
+            action = int(a) + n_motion * int(widths[i][step])
             next_obs, reward, terminated, truncated, _ = env.step(action)
             for k, v in (("depth", obs["depth"]), ("vec", obs["vec"]), ("a", action), ("r", reward),
                          ("next_depth", next_obs["depth"]), ("next_vec", next_obs["vec"]),
@@ -70,6 +74,7 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
             obs = next_obs
             if terminated or truncated:
                 break
+    rows = {k: [v for i in idx for v in per_path[i][k]] for k in keys}
     return Demonstrations(
         obs={"depth": np.stack(rows["depth"]), "vec": np.stack(rows["vec"])},
         actions=np.array(rows["a"], np.int64), rewards=np.array(rows["r"], np.float32),
@@ -93,7 +98,7 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
     labelled: dict[int, list] = {i: [] for i in idx}
-    for event, i, obs, *_ in fly_paths(env, model, "train", idx, batch):
+    for event, i, obs, *_ in fly_paths(env, model, "train", by_target(idx, paths.target), batch):
         if event == "act":
             optimal = env.optimal_actions()
             if optimal.any():  # not at the goal (nor cut off from it)
@@ -123,16 +128,31 @@ def learning_rate_of(optimizer, learning_rate: float | None):
             g["lr"] = lr
 
 
-def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, batch_size: int = 256,
-                       seed: int = 0, learning_rate: float | None = None) -> float:
+def _rows(parts: list[dict], offsets: np.ndarray, index: np.ndarray) -> dict:
+    """Rows ``index`` (into the parts laid end to end; ``offsets`` their first rows) of a data set
+    kept in parts, in the order asked, so that growing it never copies the whole."""
+    which = np.searchsorted(offsets, index, side="right") - 1
+    out = {k: np.empty((len(index), *v.shape[1:]), v.dtype) for k, v in parts[0].items()}
+    for p in np.unique(which):
+        sel = which == p
+        for k in out:
+            out[k][sel] = parts[p][k][index[sel] - offsets[p]]
+    return out
+
+
+def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[np.ndarray], epochs: int = 3,
+                       batch_size: int = 256, seed: int = 0, learning_rate: float | None = None) -> float:
     """Cross-entropy on the expert sets (``obs`` dict of (N, ...) arrays, ``expert`` (N, n_actions)
-    bool) with the policy's optimizer, at ``learning_rate`` if given (the RL's is restored after);
-    copies the result into the target network. Returns the final epoch's accuracy (the greedy
-    action is expert)."""
+    bool; or lists of such parts, used as one data set in that order) with the policy's optimizer,
+    at ``learning_rate`` if given (the RL's is restored after); copies the result into the target
+    network. Returns the final epoch's accuracy (the greedy action is expert)."""
+    parts = obs if isinstance(obs, list) else [obs]
+    expert_parts = expert if isinstance(expert, list) else [expert]
+    offsets = np.cumsum([0] + [len(e) for e in expert_parts])[:-1]
     policy = model.policy
     policy.set_training_mode(True)
     gen = np.random.default_rng(seed)
-    n = len(expert)
+    n = sum(len(e) for e in expert_parts)
     acc = 0.0
     with learning_rate_of(policy.optimizer, learning_rate):
         for _ in range(epochs):
@@ -140,9 +160,9 @@ def pretrain_q_network(model, obs: dict, expert: np.ndarray, epochs: int = 3, ba
             correct = 0
             for s in range(0, n, batch_size):
                 b = order[s:s + batch_size]
-                o, _ = policy.obs_to_tensor({k: v[b] for k, v in obs.items()})
+                o, _ = policy.obs_to_tensor(_rows(parts, offsets, b))
                 q = model.q_net(o)
-                mask = th.as_tensor(expert[b], device=q.device)
+                mask = th.as_tensor(_rows([{"e": e} for e in expert_parts], offsets, b)["e"], device=q.device)
                 loss = expert_cross_entropy(q, mask)
                 policy.optimizer.zero_grad()
                 loss.backward()
@@ -162,28 +182,42 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
 
     Returns:
         what it measured: transitions, classifier accuracy, per DAgger round the states and
-        accuracy, DQfD's loss, and the wall seconds.
+        accuracy, DQfD's loss, the wall seconds and those of each phase (``phases_s``).
     """
     import time
 
     w, q = cfg.warm_start, cfg.dqfd
-    started = time.perf_counter()
+    phases = {"demonstrations": 0.0, "classifier": 0.0, "dagger_flights": 0.0, "dqfd": 0.0}
+    clock = [time.perf_counter()]
+
+    def lap(phase: str) -> None:
+        now = time.perf_counter()
+        phases[phase] = round(phases[phase] + now - clock[0], 1)
+        clock[0] = now
+
+    started = clock[0]
     demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal)
+    lap("demonstrations")
     acc = pretrain_q_network(model, demos.obs, demos.expert, w.pretrain_epochs, seed=seed,
                              learning_rate=w.pretrain_learning_rate)
+    lap("classifier")
     pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
-    obs, expert = demos.obs, demos.expert
+    obs, expert = [demos.obs], [demos.expert]  # the aggregated labels, in parts (no copy of the whole)
     for r in range(w.dagger_rounds):
         more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r)
-        obs = {k: np.concatenate([obs[k], more_obs[k]]) for k in obs}
-        expert = np.concatenate([expert, more_expert])
+        lap("dagger_flights")
+        obs.append(more_obs)
+        expert.append(more_expert)
         acc = pretrain_q_network(model, obs, expert, w.dagger_epochs, seed=seed + 1 + r,
                                  learning_rate=w.pretrain_learning_rate)
+        lap("classifier")
         pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
     if q.dqfd_pretrain_steps > 0:
         model.set_demonstrations(demos, seed)
         pre["dqfd_loss"] = model.pretrain_on_demonstrations(q.dqfd_pretrain_steps, w.pretrain_learning_rate)
+        lap("dqfd")
     pre["seconds"] = round(time.perf_counter() - started, 1)
+    pre["phases_s"] = phases
     if q.demo_in_batch > 0 and hasattr(model, "set_demonstrations"):
         model.set_demonstrations(demos, seed)
     return pre

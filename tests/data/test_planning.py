@@ -9,7 +9,7 @@ import pytest
 
 from cadence_bullet.config import get_preset
 from cadence_bullet.data.paths import level_of
-from cadence_bullet.data.planning import Planner
+from cadence_bullet.data.planning import Planner, by_target
 from cadence_bullet.sim.drone import KinematicDrone
 from cadence_bullet.sim.moves import move_agreement, world_motion
 from cadence_bullet.sim.scene import load_world
@@ -76,6 +76,15 @@ def test_cost_to_go_equals_the_optimum_from_every_state(seed):
             assert ctg[m.state_index(ix, iy, h)] == (-1 if want is None else want)
     capped = planner.cost_to_go(target, max_actions=2)
     assert np.array_equal(capped, np.where(ctg <= 2, ctg, -1))
+    remembered = planner.goal_cost_to_go(target)  # the same search, kept read-only for the next path
+    assert np.array_equal(remembered, ctg) and not remembered.flags.writeable
+    assert planner.goal_cost_to_go(target) is remembered
+
+
+def test_paths_grouped_by_target_keep_their_order_within_a_target():
+    targets = np.array([[3, 1], [0, 2], [3, 1], [0, 2], [1, 1]])
+    assert by_target([4, 3, 2, 1, 0], targets) == [3, 1, 4, 2, 0]
+    assert by_target([], targets) == []
 
 
 def test_levels_follow_the_paper():

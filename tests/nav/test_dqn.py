@@ -151,6 +151,24 @@ def test_pretraining_on_astar_demonstrations_learns_the_expert_actions(nav_data)
         assert th.equal(model.q_net(o), model.q_net_target(o))  # the target starts from the classifier
 
 
+def test_pretraining_on_a_data_set_in_parts_equals_the_whole(nav_data):
+    """The warm start keeps its growing label set in parts: the same batches, in the same order,
+    as the concatenated set, hence the same network."""
+    from cadence_bullet.nav.warm_start import collect_demonstrations, pretrain_q_network
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    demos = collect_demonstrations(env, 30)
+    cut = len(demos) // 3
+    parts = [{k: v[:cut] for k, v in demos.obs.items()}, {k: v[cut:] for k, v in demos.obs.items()}]
+    accuracies, weights = [], []
+    for obs, expert in ((demos.obs, demos.expert), (parts, [demos.expert[:cut], demos.expert[cut:]])):
+        model = _model(env)
+        accuracies.append(pretrain_q_network(model, obs, expert, epochs=2, batch_size=16, seed=3))
+        weights.append(th.cat([p.detach().flatten() for p in model.q_net.parameters()]))
+    assert accuracies[0] == accuracies[1] and th.equal(weights[0], weights[1])
+
+
 def test_dagger_labels_the_states_the_policy_visits(nav_data):
     """Every state the policy flies through (goal states aside) gets the optimal motions from
     there as its label: re-derived here from the planner for each labelled observation."""
@@ -398,3 +416,44 @@ def test_dagger_flies_paths_side_by_side_with_the_same_labels(nav_data):
     one = label_policy_states(env, model, 12, seed=4, batch=1)
     many = label_policy_states(env, model, 12, seed=4, batch=5)
     assert all(np.array_equal(one[0][k], many[0][k]) for k in ("depth", "vec")) and np.array_equal(one[1], many[1])
+
+
+def test_training_envs_share_one_backend_and_train_at_the_replay_ratio(nav_data, tmp_path):
+    """n_envs envs side by side: one cache backend, each its own curriculum sampler; SB3 takes
+    gradient_steps of batch_size every train_freq steps of each env (the config's replay ratio)."""
+    import dataclasses
+
+    from cadence_bullet.nav.algorithms import load_model, make_model
+    from cadence_bullet.nav.env import training_envs
+
+    cache, paths, cfg = nav_data
+    d = dataclasses.replace(cfg.dqn, n_envs=3, batch_size=24, train_freq=2, gradient_steps=2, learning_starts=30)
+    cfg = dataclasses.replace(cfg, dqn=d, warm_start=dataclasses.replace(cfg.warm_start, demo_paths=0))
+    assert d.replay_ratio == 24 * 2 / (2 * 3)
+    vec = training_envs(cache, paths, cfg, mode="adaptive", seed=5)
+    assert vec.num_envs == 3 and len({id(e.backend) for e in vec.envs}) == 1
+    assert len({e.sampler.state_dict()["rng"]["state"]["state"] for e in vec.envs}) == 3
+    model = make_model(vec, cfg, seed=0)
+    model.learn(300)
+    assert model.num_timesteps == 300  # 100 steps of 3 envs
+    # one round of gradient_steps per train_freq steps after learning_starts transitions
+    rounds = len(range(30, 300, 2 * 3))
+    assert abs(model._n_updates - rounds * d.gradient_steps) <= d.gradient_steps
+    model.save(tmp_path / "m.zip")
+    loaded = load_model(tmp_path / "m.zip", "DoubleDQN", vec)
+    obs = vec.reset()
+    assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()
+
+
+def test_checkpoints_fall_every_n_transitions_whatever_the_env_count(tmp_path, monkeypatch):
+    from cadence_bullet.nav import train
+
+    saved = []
+    monkeypatch.setattr(train, "save_checkpoint", lambda out, model, s, v: saved.append(model.num_timesteps))
+    cb = train._Checkpoint(tmp_path, 10, None, None)
+    envs = SimpleNamespace(num_envs=3)
+    cb.model = SimpleNamespace(num_timesteps=0, get_env=lambda: envs)
+    for t in range(3, 40, 3):  # three transitions a step
+        cb.model.num_timesteps = t
+        cb.on_step()
+    assert saved == [12, 21, 30]
