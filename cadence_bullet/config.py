@@ -304,6 +304,18 @@ class NavConfig:
     """Weight of the depth network's energy in the step reward, per millijoule (paper: 1)."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
+    range_in_vec: bool = False
+    """Add to each step's vector the free distance forward, right and left that the drone's
+    avoidance measures (metres, up to the longest move), so that the policy knows which moves the
+    avoidance would stop; the paper's vector has none."""
+    last_move_in_vec: bool = False
+    """Add to each step's vector whether the avoidance stopped the last move and the share of its
+    magnitude it went (a blocked move otherwise leaves the observation unchanged)."""
+
+    @property
+    def vec_per_step(self) -> int:
+        """Values of the pose vector per step: 4, plus 3 for the ranges, plus 2 for the last move."""
+        return 4 + 3 * self.range_in_vec + 2 * self.last_move_in_vec
 
     def __post_init__(self) -> None:
         _check(self.tau >= 1, "nav.tau must be >= 1")

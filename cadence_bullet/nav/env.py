@@ -11,10 +11,13 @@ key    shape, dtype            meaning
 ====== ======================= =====================================================================
 depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest first; all zero where
                                the FIFO is not yet full or the width was 0 (no image)
-vec    (4 * tau,) float32      per step, newest first: distance to the target, bearing to the target
+vec    (v * tau,) float32      per step, newest first: distance to the target, bearing to the target
                                (world frame, or egocentric with straight ahead at 0.55 and the
-                               wrap-around behind), distance to the map edge ahead, heading;
-                               each mapped into [0.1, 1] so that 0 means missing
+                               wrap-around behind), distance to the map edge ahead, heading; with
+                               ``nav.range_in_vec`` the avoidance's free distance forward, right,
+                               left (over the longest move); with ``nav.last_move_in_vec`` whether
+                               the last move was stopped and the share of it that was flown; each
+                               mapped into [0.1, 1] so that 0 means missing (v = nav.vec_per_step)
 ====== ======================= =====================================================================
 
 Reward: +goal_reward at the goal (2D distance <= goal radius, terminates); -timeout_penalty when
@@ -83,6 +86,10 @@ class Episode:
     """(4 * tau,) float32 FIFO of the pose vectors, newest first."""
     cost_to_go: np.ndarray | None = None
     """(n * n * 4,) the planner's actions-to-goal from every state, once ``optimal_actions`` asked."""
+    last_stopped: bool = False
+    """The avoidance stopped the last move short."""
+    last_share: float = 1.0
+    """The share of the last move's magnitude flown (1 for rotations and at the start)."""
 
 
 class CadenceNavEnv(gym.Env):
@@ -154,8 +161,9 @@ class CadenceNavEnv(gym.Env):
         t, h, w = self.nav.tau, self.nav.policy_height_px, self.nav.policy_width_px
         self.observation_space = spaces.Dict({
             "depth": spaces.Box(0, 255, (t, h, w), np.uint8),
-            "vec": spaces.Box(0.0, 1.0, (4 * t,), np.float32),
+            "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32),
         })
+        self._longest_move = max(int(s) for s in self.motion.steps)  # cells
         sizes = [len(np.flatnonzero(self.paths["train"].level == lv)) for lv in range(cfg.paths.n_levels)]
         self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
         self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
@@ -165,8 +173,21 @@ class CadenceNavEnv(gym.Env):
         self._planner = None
 
     def _vec(self, e: Episode) -> np.ndarray:
-        """(4,) float32 of the module docstring, from the GPS/IMU reading of the drone's pose (exact
-        where the pose sensor's noise is 0)."""
+        """(nav.vec_per_step,) float32 of the module docstring: the pose part from the GPS/IMU
+        reading of the drone's pose (exact where the pose sensor's noise is 0), the ranges and the
+        last move from the drone's own avoidance."""
+        pose = self._pose_vec(e)
+        extra = []
+        if self.nav.range_in_vec:
+            run, longest = self.motion.run, self._longest_move
+            extra += [_unit(min(int(run[(e.heading + turn) % 4, e.ix, e.iy]), longest) / longest)
+                      for turn in (0, -1, 1)]  # forward, right (clockwise), left
+        if self.nav.last_move_in_vec:
+            extra += [_unit(float(e.last_stopped)), _unit(e.last_share)]
+        return np.concatenate([pose, np.array(extra, np.float32)]) if extra else pose
+
+    def _pose_vec(self, e: Episode) -> np.ndarray:
+        """(4,) float32: distance and bearing to the target, distance to the edge ahead, heading."""
         if self.pose_sensor.noiseless:  # the same values as read() gives without noise, minus its arrays
             (x, y), yaw, h = self.grid.centre(e.ix, e.iy), HEADINGS_DEG[e.heading], e.heading
         else:
@@ -210,7 +231,7 @@ class CadenceNavEnv(gym.Env):
         self.episode = Episode(ix, iy, h, tx, ty, 0, split, index, int(ps.level[index]),
                                math.ceil(k * int(ps.length[index])),
                                np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
-                               np.zeros(4 * t, np.float32))
+                               np.zeros(self.nav.vec_per_step * t, np.float32))
         self._push(rho)
         return self._obs(), self._info(rho, *self.backend.cost(rho), False)
 
@@ -218,8 +239,9 @@ class CadenceNavEnv(gym.Env):
         e = self.episode
         e.depth[1:] = e.depth[:-1].copy()
         e.depth[0] = self.backend.perceive(e.ix, e.iy, e.heading, rho)
-        e.vec[4:] = e.vec[:-4].copy()
-        e.vec[:4] = self._vec(e)
+        v = self.nav.vec_per_step
+        e.vec[v:] = e.vec[:-v].copy()
+        e.vec[:v] = self._vec(e)
 
     def _obs(self) -> dict:
         return {"depth": self.episode.depth.copy(), "vec": self.episode.vec.copy()}
@@ -269,7 +291,11 @@ class CadenceNavEnv(gym.Env):
     def step(self, action):
         e = self.episode
         motion, rho = self.decode(action)
+        start = (e.ix, e.iy)
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
+        want = int(self.motion.steps[motion])
+        e.last_stopped = stopped is not None
+        e.last_share = (abs(e.ix - start[0]) + abs(e.iy - start[1])) / want if want else 1.0
         e.steps += 1
         energy, latency, acquired = self.backend.cost(rho)
         self._push(rho)

@@ -36,6 +36,21 @@ def _finish(rec: dict, info: dict) -> None:
     rec.update(success=bool(info["is_success"]), steps=info["steps"], reason=info["termination_reason"])
 
 
+STUCK_STEPS = 10
+"""A failure 'repeats a blocked move' when its last this-many actions are one translation that
+left the drone where it was."""
+
+
+def repeats_blocked_move(env: CadenceNavEnv, rec: dict) -> bool:
+    """The path failed with the same move asked for its last STUCK_STEPS steps, none of which
+    moved the drone (the avoidance stopped each: the observation did not change either)."""
+    acts, where = rec["actions"][-STUCK_STEPS:], rec["trajectory"][-STUCK_STEPS - 1:]
+    if rec["success"] or len(acts) < STUCK_STEPS or len(set(acts)) > 1:
+        return False
+    motion = env.motion.actions[env.decode(acts[0])[0]]
+    return not motion.kind.startswith("rotate") and all(p == where[0] for p in where)
+
+
 def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int | None = None,
                     batch: int = 64) -> tuple[dict, list]:
     """Run ``model`` (anything with ``predict(obs, deterministic=True)``) on the split's paths.
@@ -74,6 +89,9 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
                "mean_steps": float(np.mean([r["steps"] for r in records])),
                "mean_acquisitions": float(np.mean([r["acquisitions"] for r in records])),
                "mean_latency_ms": float(np.mean([r["latency_ms"] for r in records]))}
+    failures = [r for r in records if not r["success"]]
+    summary["failures_repeating_a_blocked_move"] = (
+        float(np.mean([repeats_blocked_move(env, r) for r in failures])) if failures else 0.0)
     return summary, records
 
 

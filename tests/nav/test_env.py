@@ -197,3 +197,59 @@ def test_gps_imu_noise_is_seeded_and_the_same_live(nav_data):
         steps = [env.step(4)[0]["vec"] for env in (a, live)]
         assert np.array_equal(*steps)
     live.backend.close()
+
+
+def test_range_and_last_move_in_the_vector(nav_data):
+    """With nav.range_in_vec and nav.last_move_in_vec each step's vector carries the avoidance's
+    free distance forward / right / left and whether the last move was stopped and how far it went;
+    the pose part stays what it was; a blocked move now changes the observation."""
+    from gymnasium.utils.env_checker import check_env
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.env import _unit
+
+    cache, paths, cfg = nav_data
+    rich = apply_overrides(cfg, {"nav": {"range_in_vec": True, "last_move_in_vec": True}})
+    plain_env, env = CadenceNavEnv(cache, paths, cfg, mode="static"), CadenceNavEnv(cache, paths, rich, mode="static")
+    check_env(env, skip_render_check=True)
+    assert env.observation_space["vec"].shape == (9 * cfg.nav.tau,)
+    plain, _ = plain_env.reset(options={"split": "val", "index": 0})
+    obs, _ = env.reset(options={"split": "val", "index": 0})
+    assert np.array_equal(obs["vec"][:4], plain["vec"][:4]) and np.array_equal(obs["depth"], plain["depth"])
+    m, longest = env.motion, max(int(s) for s in env.motion.steps)
+    blocked_seen = False
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        e = env.episode
+        ranges = [_unit(min(int(m.run[(e.heading + t) % 4, e.ix, e.iy]), longest) / longest) for t in (0, -1, 1)]
+        assert np.allclose(obs["vec"][4:7], ranges)
+        action = int(rng.integers(env.action_space.n))
+        before = (e.ix, e.iy)
+        _, _, _, cells, stopped = m.step(e.ix, e.iy, e.heading, action)
+        obs, _, terminated, truncated, info = env.step(action)
+        want = int(m.steps[action])
+        share = cells / want if want else 1.0
+        assert np.allclose(obs["vec"][7:9], [_unit(float(stopped is not None)), _unit(share)])
+        assert abs(env.episode.ix - before[0]) + abs(env.episode.iy - before[1]) == cells
+        blocked_seen |= stopped is not None and cells == 0
+        assert np.array_equal(obs["vec"][9:18], env.episode.vec[9:18])  # the FIFO shifts whole steps
+        if terminated or truncated:
+            obs, _ = env.reset()
+    assert blocked_seen
+
+
+def test_failures_that_repeat_a_blocked_move_are_counted(nav_data):
+    from cadence_bullet.nav.evaluate import STUCK_STEPS, repeats_blocked_move
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="static")
+    forward = next(i for i, a in enumerate(env.motion.actions) if a.kind == "forward")
+    rotate = next(i for i, a in enumerate(env.motion.actions) if a.kind.startswith("rotate"))
+    stuck = {"success": False, "actions": [rotate] + [forward] * STUCK_STEPS,
+             "trajectory": [(0.0, 0.0)] + [(2.0, 0.0)] * (STUCK_STEPS + 1)}
+    assert repeats_blocked_move(env, stuck)
+    assert not repeats_blocked_move(env, {**stuck, "success": True})
+    moving = {**stuck, "trajectory": [(0.0, 0.0)] + [(2.0 * k, 0.0) for k in range(STUCK_STEPS + 1)]}
+    assert not repeats_blocked_move(env, moving)
+    spinning = {**stuck, "actions": [rotate] * (STUCK_STEPS + 1)}
+    assert not repeats_blocked_move(env, spinning)
