@@ -304,13 +304,14 @@ class NavConfig:
     """Weight of the depth network's energy in the step reward, per millijoule (paper: 1)."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
-    range_in_vec: bool = False
+    range_in_vec: bool = True
     """Add to each step's vector the free distance forward, right and left that the drone's
     avoidance measures (metres, up to the longest move), so that the policy knows which moves the
-    avoidance would stop; the paper's vector has none."""
-    last_move_in_vec: bool = False
+    avoidance would stop; the paper's vector has none (off on the paper preset)."""
+    last_move_in_vec: bool = True
     """Add to each step's vector whether the avoidance stopped the last move and the share of its
-    magnitude it went (a blocked move otherwise leaves the observation unchanged)."""
+    magnitude it went (a blocked move otherwise leaves the observation unchanged; off on the paper
+    preset)."""
 
     @property
     def vec_per_step(self) -> int:
@@ -545,7 +546,7 @@ PRESETS: dict[str, Preset] = {
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
-                      egocentric_bearing=False),
+                      egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,
                       exploration_initial_eps=1.0, n_envs=1, batch_size=32, target_update_interval=1000,
                       cnn_channels=(32, 64, 64)),

@@ -33,9 +33,10 @@ def test_action_decoding_and_spaces(env, nav_data):
     assert env.decode(0) == (0, 1.0) and env.decode(n_motion + 3) == (3, 0.5)
     assert env.decode(env.action_space.n - 1) == (n_motion - 1, 0.0)
     obs, _ = env.reset(seed=0)
-    assert obs["depth"].shape == (3, 36, 64) and obs["vec"].shape == (12,)
+    v = cfg.nav.vec_per_step  # 4 pose values, 3 ranges, 2 for the last move
+    assert obs["depth"].shape == (3, 36, 64) and obs["vec"].shape == (3 * v,) and v == 9
     assert obs["depth"][0].any() and not obs["depth"][1:].any()  # zero-filled before tau steps
-    assert (obs["vec"][:4] >= 0.1).all() and not obs["vec"][4:].any()
+    assert (obs["vec"][:v] >= 0.1).all() and not obs["vec"][v:].any()
 
 
 def test_rho_zero_acquires_nothing_and_costs_nothing(env, nav_data):
@@ -210,8 +211,10 @@ def test_range_and_last_move_in_the_vector(nav_data):
 
     cache, paths, cfg = nav_data
     rich = apply_overrides(cfg, {"nav": {"range_in_vec": True, "last_move_in_vec": True}})
-    plain_env, env = CadenceNavEnv(cache, paths, cfg, mode="static"), CadenceNavEnv(cache, paths, rich, mode="static")
+    paper = apply_overrides(cfg, {"nav": {"range_in_vec": False, "last_move_in_vec": False}})  # the paper's vector
+    plain_env, env = CadenceNavEnv(cache, paths, paper, mode="static"), CadenceNavEnv(cache, paths, rich, mode="static")
     check_env(env, skip_render_check=True)
+    assert plain_env.observation_space["vec"].shape == (4 * cfg.nav.tau,)
     assert env.observation_space["vec"].shape == (9 * cfg.nav.tau,)
     plain, _ = plain_env.reset(options={"split": "val", "index": 0})
     obs, _ = env.reset(options={"split": "val", "index": 0})
