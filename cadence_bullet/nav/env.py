@@ -163,7 +163,9 @@ class CadenceNavEnv(gym.Env):
             "depth": spaces.Box(0, 255, (t, h, w), np.uint8),
             "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32),
         })
-        self._longest_move = max(int(s) for s in self.motion.steps)  # cells
+        self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
+        self._longest_move = max(self._move_cells)
+        self._range_values = self._range_table() if self.nav.range_in_vec else None
         sizes = [len(np.flatnonzero(self.paths["train"].level == lv)) for lv in range(cfg.paths.n_levels)]
         self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
         self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
@@ -176,18 +178,24 @@ class CadenceNavEnv(gym.Env):
         """(nav.vec_per_step,) float32 of the module docstring: the pose part from the GPS/IMU
         reading of the drone's pose (exact where the pose sensor's noise is 0), the ranges and the
         last move from the drone's own avoidance."""
-        pose = self._pose_vec(e)
-        extra = []
+        values = self._pose_vec(e)
         if self.nav.range_in_vec:
-            run, longest = self.motion.run, self._longest_move
-            extra += [_unit(min(int(run[(e.heading + turn) % 4, e.ix, e.iy]), longest) / longest)
-                      for turn in (0, -1, 1)]  # forward, right (clockwise), left
+            values += self._range_values[e.heading][e.ix][e.iy]
         if self.nav.last_move_in_vec:
-            extra += [_unit(float(e.last_stopped)), _unit(e.last_share)]
-        return np.concatenate([pose, np.array(extra, np.float32)]) if extra else pose
+            values += [_unit(float(e.last_stopped)), _unit(e.last_share)]
+        return np.array(values, np.float32)
 
-    def _pose_vec(self, e: Episode) -> np.ndarray:
-        """(4,) float32: distance and bearing to the target, distance to the edge ahead, heading."""
+    def _range_table(self) -> list:
+        """[heading][ix][iy] -> [forward, right, left]: the avoidance's free distance from each cell
+        over the longest move, mapped by ``_unit`` (nested lists: the per-step lookup is the
+        hot path)."""
+        run, longest = self.motion.run, self._longest_move
+        share = np.minimum(run, longest) / longest  # (4, n, n)
+        per_heading = [np.stack([share[h], share[(h - 1) % 4], share[(h + 1) % 4]], axis=-1) for h in range(4)]
+        return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()
+
+    def _pose_vec(self, e: Episode) -> list[float]:
+        """The 4 values: distance and bearing to the target, distance to the edge ahead, heading."""
         if self.pose_sensor.noiseless:  # the same values as read() gives without noise, minus its arrays
             (x, y), yaw, h = self.grid.centre(e.ix, e.iy), HEADINGS_DEG[e.heading], e.heading
         else:
@@ -204,8 +212,8 @@ class CadenceNavEnv(gym.Env):
         sx, sy = HEADING_STEP[h]
         half = self.size_m / 2
         ahead = (half - x if sx > 0 else x + half) if sx else (half - y if sy > 0 else y + half)
-        return np.array([_unit(dist / (self.size_m * math.sqrt(2))), _unit((bearing % (2 * math.pi)) / (2 * math.pi)),
-                         _unit(min(max(ahead, 0.0), self.size_m) / self.size_m), _unit(h / 3)], np.float32)
+        return [_unit(dist / (self.size_m * math.sqrt(2))), _unit((bearing % (2 * math.pi)) / (2 * math.pi)),
+                _unit(min(max(ahead, 0.0), self.size_m) / self.size_m), _unit(h / 3)]
 
     # -- gym API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -293,9 +301,10 @@ class CadenceNavEnv(gym.Env):
         motion, rho = self.decode(action)
         start = (e.ix, e.iy)
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
-        want = int(self.motion.steps[motion])
-        e.last_stopped = stopped is not None
-        e.last_share = (abs(e.ix - start[0]) + abs(e.iy - start[1])) / want if want else 1.0
+        if self.nav.last_move_in_vec:
+            want = self._move_cells[motion]
+            e.last_stopped = stopped is not None
+            e.last_share = (abs(e.ix - start[0]) + abs(e.iy - start[1])) / want if want else 1.0
         e.steps += 1
         energy, latency, acquired = self.backend.cost(rho)
         self._push(rho)
