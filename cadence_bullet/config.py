@@ -313,6 +313,11 @@ class NavConfig:
     magnitude it went (a blocked move otherwise leaves the observation unchanged; off on the paper
     preset)."""
 
+    shaping_per_action: float = 0.0
+    """Potential-based shaping in training episodes: Phi = -this x the planner's actions to the goal,
+    the reward gains gamma Phi(s') - Phi(s) (Ng et al. 1999; the optimal policy is unchanged, the
+    credit for a step towards the goal comes at once; 0: off)."""
+
     @property
     def vec_per_step(self) -> int:
         """Values of the pose vector per step: 4, plus 3 for the ranges, plus 2 for the last move."""
@@ -324,6 +329,7 @@ class NavConfig:
         _check(len(self.rhos) > 0 and all(0 <= r <= 1 for r in self.rhos), "nav.rhos must be in [0, 1]")
         _check(self.initial_rho in self.rhos, f"nav.initial_rho {self.initial_rho} is not one of nav.rhos")
         _check(self.time_limit_factor_train > 0 and self.time_limit_factor_eval > 0, "nav time limits > 0")
+        _check(self.shaping_per_action >= 0, "nav.shaping_per_action must be >= 0")
 
 
 @dataclass(frozen=True)

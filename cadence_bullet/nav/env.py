@@ -23,7 +23,10 @@ vec    (v * tau,) float32      per step, newest first: distance to the target, b
 Reward: +goal_reward at the goal (2D distance <= goal radius, terminates); -timeout_penalty when
 the time limit ceil(k x A* length) is hit (truncates); otherwise -d x distance_scale - E(rho) x
 energy_scale - step_penalty, with E from the configured energy profile for the width that the
-action chose (the width of the next perception, the paper's G(t+1)). Collisions are avoided by the
+action chose (the width of the next perception, the paper's G(t+1)). With ``nav.shaping_per_action``
+> 0, training episodes add potential-based shaping gamma Phi(s') - Phi(s), Phi = -scale x the
+planner's actions to the goal (it leaves the optimal policy unchanged; validation and test see the
+plain reward). Collisions are avoided by the
 motion model and never end an episode.
 
 Backends (nav.backends): ``cache`` (the default: observations and the network's predictions
@@ -267,6 +270,16 @@ class CadenceNavEnv(gym.Env):
             self.n_motion, bool)
         return np.tile(motions, len(self.rhos) if self.mode == "adaptive" else 1)
 
+    def _potential(self, e: Episode) -> float:
+        """The shaping potential -shaping_per_action x the planner's actions to the goal from the
+        drone's state (a state the goal cannot be reached from counts one more than the farthest)."""
+        if e.cost_to_go is None:
+            e.cost_to_go = self.planner.goal_cost_to_go((e.tx, e.ty))
+        actions = int(e.cost_to_go[self.motion.state_index(e.ix, e.iy, e.heading)])
+        if actions < 0:
+            actions = int(e.cost_to_go.max()) + 1
+        return -self.nav.shaping_per_action * actions
+
     @property
     def planner(self):
         """The planner on this env's motion model (built on first use; it remembers recent
@@ -300,6 +313,9 @@ class CadenceNavEnv(gym.Env):
         e = self.episode
         motion, rho = self.decode(action)
         start = (e.ix, e.iy)
+        shaped = self.nav.shaping_per_action > 0 and e.split == "train"
+        if shaped:
+            potential_before = self._potential(e)
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
         if self.nav.last_move_in_vec:
             want = self._move_cells[motion]
@@ -319,6 +335,8 @@ class CadenceNavEnv(gym.Env):
         else:
             reward = -d * nav.distance_scale_per_m - energy * nav.energy_scale_per_mj - nav.step_penalty
             reason = None
+        if shaped:  # F = gamma Phi(s') - Phi(s), Phi = 0 at the goal (Ng et al. 1999)
+            reward += self.cfg.dqn.gamma * (0.0 if terminated else self._potential(e)) - potential_before
         info = self._info(rho, energy, latency, acquired, stopped is not None, reason)
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
 

@@ -256,3 +256,31 @@ def test_failures_that_repeat_a_blocked_move_are_counted(nav_data):
     assert not repeats_blocked_move(env, moving)
     spinning = {**stuck, "actions": [rotate] * (STUCK_STEPS + 1)}
     assert not repeats_blocked_move(env, spinning)
+
+
+def test_shaping_adds_the_potential_difference_in_training_only(nav_data):
+    """nav.shaping_per_action: on an A* replay of a training path every step brings the goal one
+    action nearer, so the shaped reward exceeds the plain one by k (c - gamma (c - 1)) with c the
+    actions left, k at the goal step; validation and test rewards stay the paper's."""
+    from cadence_bullet.config import apply_overrides
+
+    cache, paths, cfg = nav_data
+    k = 0.5
+    shaped_cfg = apply_overrides(cfg, {"nav": {"shaping_per_action": k}})
+    plain = CadenceNavEnv(cache, paths, cfg, mode="static")
+    shaped = CadenceNavEnv(cache, paths, shaped_cfg, mode="static")
+    train = PathSet.load(paths / "train.npz")
+    i = int(np.argmax(train.length))
+    for env in (plain, shaped):
+        env.reset(options={"split": "train", "index": i})
+    gamma, n = cfg.dqn.gamma, int(train.length[i])
+    for step, a in enumerate(train.actions_of(i)):
+        _, r0, term0, _, _ = plain.step(int(a))
+        _, r1, term1, _, _ = shaped.step(int(a))
+        left = n - step  # actions to the goal before this one
+        want = k * left if term1 else k * (left - gamma * (left - 1))
+        assert term0 == term1 and r1 - r0 == pytest.approx(want, abs=1e-9)
+    assert term1
+    for env in (plain, shaped):
+        env.reset(options={"split": "val", "index": 0})
+    assert [plain.step(0)[1] for _ in range(3)] == [shaped.step(0)[1] for _ in range(3)]
