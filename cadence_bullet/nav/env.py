@@ -86,7 +86,7 @@ class Episode:
     depth: np.ndarray
     """(tau, H, W) uint8 FIFO of depth maps, newest first."""
     vec: np.ndarray
-    """(4 * tau,) float32 FIFO of the pose vectors, newest first."""
+    """(nav.vec_per_step * tau,) float32 FIFO of the per-step vectors, newest first."""
     cost_to_go: np.ndarray | None = None
     """(n * n * 4,) the planner's actions-to-goal from every state, once ``optimal_actions`` asked."""
     last_stopped: bool = False
@@ -167,7 +167,6 @@ class CadenceNavEnv(gym.Env):
             "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32),
         })
         self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
-        self._longest_move = max(self._move_cells)
         self._range_values = self._range_table() if self.nav.range_in_vec else None
         sizes = [len(np.flatnonzero(self.paths["train"].level == lv)) for lv in range(cfg.paths.n_levels)]
         self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
@@ -192,10 +191,10 @@ class CadenceNavEnv(gym.Env):
         """[heading][ix][iy] -> [forward, right, left]: the avoidance's free distance from each cell
         over the longest move, mapped by ``_unit`` (nested lists: the per-step lookup is the
         hot path)."""
-        run, longest = self.motion.run, self._longest_move
-        share = np.minimum(run, longest) / longest  # (4, n, n)
+        longest = max(self._move_cells)
+        share = np.minimum(self.motion.run, longest) / longest  # (4, n, n)
         per_heading = [np.stack([share[h], share[(h - 1) % 4], share[(h + 1) % 4]], axis=-1) for h in range(4)]
-        return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()
+        return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()  # _unit, on arrays
 
     def _pose_vec(self, e: Episode) -> list[float]:
         """The 4 values: distance and bearing to the target, distance to the edge ahead, heading."""
@@ -262,9 +261,7 @@ class CadenceNavEnv(gym.Env):
         motion model) from the current state to the goal; every width of an optimal motion counts.
         All False at the goal or where the goal cannot be reached."""
         e = self.episode
-        if e.cost_to_go is None:  # once per episode (episodes flown side by side keep their own)
-            e.cost_to_go = self.planner.goal_cost_to_go((e.tx, e.ty))
-        ctg = e.cost_to_go
+        ctg = self._cost_to_go(e)
         state = int(self.motion.state_index(e.ix, e.iy, e.heading))
         motions = (ctg[self.planner.table[:, state]] == ctg[state] - 1) if ctg[state] > 0 else np.zeros(
             self.n_motion, bool)
@@ -273,12 +270,18 @@ class CadenceNavEnv(gym.Env):
     def _potential(self, e: Episode) -> float:
         """The shaping potential -shaping_per_action x the planner's actions to the goal from the
         drone's state (a state the goal cannot be reached from counts one more than the farthest)."""
+        ctg = self._cost_to_go(e)
+        actions = int(ctg[self.motion.state_index(e.ix, e.iy, e.heading)])
+        if actions < 0:
+            actions = int(ctg.max()) + 1
+        return -self.nav.shaping_per_action * actions
+
+    def _cost_to_go(self, e: Episode) -> np.ndarray:
+        """The planner's actions to ``e``'s goal from every state, looked up once per episode
+        (episodes flown side by side keep their own)."""
         if e.cost_to_go is None:
             e.cost_to_go = self.planner.goal_cost_to_go((e.tx, e.ty))
-        actions = int(e.cost_to_go[self.motion.state_index(e.ix, e.iy, e.heading)])
-        if actions < 0:
-            actions = int(e.cost_to_go.max()) + 1
-        return -self.nav.shaping_per_action * actions
+        return e.cost_to_go
 
     @property
     def planner(self):

@@ -146,13 +146,13 @@ def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[
     bool; or lists of such parts, used as one data set in that order) with the policy's optimizer,
     at ``learning_rate`` if given (the RL's is restored after); copies the result into the target
     network. Returns the final epoch's accuracy (the greedy action is expert)."""
-    parts = obs if isinstance(obs, list) else [obs]
     expert_parts = expert if isinstance(expert, list) else [expert]
+    parts = [{**o, "expert": e} for o, e in zip(obs if isinstance(obs, list) else [obs], expert_parts, strict=True)]
     offsets = np.cumsum([0] + [len(e) for e in expert_parts])[:-1]
     policy = model.policy
     policy.set_training_mode(True)
     gen = np.random.default_rng(seed)
-    n = sum(len(e) for e in expert_parts)
+    n = int(offsets[-1]) + len(expert_parts[-1])
     acc = 0.0
     with learning_rate_of(policy.optimizer, learning_rate):
         for _ in range(epochs):
@@ -160,9 +160,10 @@ def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[
             correct = 0
             for s in range(0, n, batch_size):
                 b = order[s:s + batch_size]
-                o, _ = policy.obs_to_tensor(_rows(parts, offsets, b))
+                rows = _rows(parts, offsets, b)
+                mask = th.as_tensor(rows.pop("expert"), device=model.device)
+                o, _ = policy.obs_to_tensor(rows)
                 q = model.q_net(o)
-                mask = th.as_tensor(_rows([{"e": e} for e in expert_parts], offsets, b)["e"], device=q.device)
                 loss = expert_cross_entropy(q, mask)
                 policy.optimizer.zero_grad()
                 loss.backward()
