@@ -91,6 +91,9 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     assert train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)["timesteps"] == r2["timesteps"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     assert timing["pretrain_s"] > 0 and timing["rl_s"] > 0 and timing["test_s"] > 0
+    assert 0 < timing["peak_rss_gb"] < 24 and set(timing["pretrain_phases_s"]) == {
+        "demonstrations", "classifier", "dagger_flights", "dqfd"}
+    assert 0.0 <= test["summary"]["failures_repeating_a_blocked_move"] <= 1.0
 
     # killed after the warm start, before the first checkpoint: resumes from pretrained.zip
     import shutil
