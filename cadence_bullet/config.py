@@ -234,6 +234,10 @@ class CacheConfig:
         _check(self.workers >= 1, "cache.workers must be >= 1")
 
 
+DEPTH_LOSSES = ("l1", "log_l1", "inv_l1")
+"""The depth network's per-pixel losses (perception.train.depth_loss)."""
+
+
 @dataclass(frozen=True)
 class MDEConfig:
     """Training the slimmable depth network."""
@@ -242,18 +246,27 @@ class MDEConfig:
     """Static width constant: the widest hidden layers have alpha channels."""
     rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125)
     """Widths trained together (configuration I); every step sums the loss over all of them."""
-    epochs: int = 6
-    """Maximum training epochs."""
-    batch_size: int = 16
+    epochs: int = 10
+    """Maximum training epochs (quick: 10 epochs of the 8,000 training images fit 20 minutes on 2 cores)."""
+    batch_size: int = 32
     """Images per optimizer step."""
-    lr: float = 2e-3
-    """Peak learning rate (AdamW, cosine decay over the epochs)."""
+    lr: float = 1e-2
+    """Peak learning rate (AdamW, cosine decay over the epochs). At 2e-3 the narrow widths barely learn
+    in a short budget (rho 1/8 near-range AbsRel 5.7 after 3 epochs of 3,000 images, 0.54 at 1e-2)."""
     weight_decay: float = 1e-4
     """AdamW weight decay."""
-    patience: int = 4
-    """Stop after this many epochs without a better validation loss."""
+    patience: int = 10
+    """Stop after this many epochs without a better validation loss (quick: never; the cosine schedule
+    runs its course, and a noisy narrow width once stopped a run at epoch 6 of 11)."""
+    loss: str = "log_l1"
+    """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth or
+    ``inv_l1`` on inverse depth (both weigh near range; perception.train.depth_loss)."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
+    bn_calibration_images: int = 1024
+    """Before each validation, recompute every width's batch-norm statistics over this many
+    training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
+    1/8 the running averages lagged the weights: validation AbsRel 1.82, calibrated on 512 images 0.30."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""
     max_depth_m: float = 255.0
@@ -263,7 +276,9 @@ class MDEConfig:
         _check(self.alpha >= 8 and self.alpha % 8 == 0, f"mde.alpha must be a multiple of 8, got {self.alpha}")
         _check(len(self.rhos) > 0 and all(0 < r <= 1 for r in self.rhos), "mde.rhos must be in (0, 1]")
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
-        _check(self.lr > 0 and self.weight_decay >= 0 and self.max_train_images >= 0, "mde lr > 0, decay >= 0")
+        _check(self.lr > 0 and self.weight_decay >= 0 and min(self.max_train_images, self.bn_calibration_images) >= 0,
+               "mde lr > 0, decay >= 0, image counts >= 0")
+        _check(self.loss in DEPTH_LOSSES, f"mde.loss must be one of {', '.join(DEPTH_LOSSES)}, got {self.loss!r}")
 
 
 @dataclass(frozen=True)
@@ -550,7 +565,7 @@ PRESETS: dict[str, Preset] = {
         camera=CameraConfig(width_px=256, height_px=144),
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
-        mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8),
+        mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -1,10 +1,12 @@
 """The paper's depth-network experiments, scaled to a preset: static networks over a range of alpha
 against the slimmable configurations I (rho = 1, 1/2, 1/4, 1/8) and II (rho = 1, 1/32, 1/64).
 
-Writes into the output folder: ``r2_curves.png`` (test R^2 against network size alpha * rho),
-``r2_table.md`` and ``results.json`` (the same numbers), ``depth_examples.png`` (RGB, ground truth
-and predictions of static and slimmable networks at several sizes for the same test images), and
-``finding.md`` (whether the paper's finding holds here). Each trained model stays in its own
+Every network gets the same budget (epochs, images per epoch). Writes into the output folder:
+``r2_curves.png`` (test R^2 over all pixels and without the sky, and the near-range AbsRel, against
+network size alpha * rho), ``r2_table.md`` and ``results.json`` (the same numbers and AbsRel, RMSE,
+delta), ``depth_examples.png`` (RGB, ground truth and the predictions of the static networks and of
+both slimmable configurations at every size for the same test images, with a colour bar in
+metres), and ``finding.md`` (whether the paper's findings hold here). Each trained model stays in its own
 sub-folder, so a rerun skips what is done.
 """
 
@@ -19,10 +21,13 @@ import torch
 
 from cadence_bullet.config import MDEConfig
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.perception.metrics import NEAR_RANGE_M
 from cadence_bullet.perception.train import evaluate, load_model, train_mde
 
 CONFIG_I = (1.0, 0.5, 0.25, 0.125)
 CONFIG_II = (1.0, 1 / 32, 1 / 64)
+REPORTED = ("r2", "r2_no_sky", "abs_rel", "rmse", "delta1", "near_abs_rel", "near_delta1", "near_m")
+"""The metrics (perception.metrics.DepthMetrics) kept per width in results.json and the table."""
 
 
 def static_sizes(alpha: int) -> tuple[int, ...]:
@@ -54,7 +59,7 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
             metrics = evaluate(load_model(folder), subset)
             atomic_write_json(metrics_path, metrics)
         results[name] = {"alpha": cfg.alpha, "rhos": list(cfg.rhos), "best_epoch": r["best_epoch"],
-                         "test": {rho: {k: m[k] for k in ("r2", "r2_no_sky", "abs_rel", "rmse", "delta1")}
+                         "test": {rho: {k: m[k] for k in REPORTED}
                                   for rho, m in metrics.items()}}
         log(f"{name}: " + ", ".join(f"size {cfg.alpha * float(rho):g} R2 {m['r2']:.4f}"
                                     for rho, m in metrics.items()))
@@ -62,13 +67,20 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
                                              "max_train_images": max_train_images, "runs": results})
     atomic_write_bytes(out / "r2_curves.png", _curves_png(results))
     atomic_write_bytes(out / "r2_table.md", _table(results).encode())
-    atomic_write_bytes(out / "finding.md", _finding(results, base.alpha).encode())
+    atomic_write_bytes(out / "finding.md", _finding(results, base.alpha, epochs, max_train_images).encode())
     atomic_write_bytes(out / "depth_examples.png", _examples_png(out, results, test))
     return results
 
 
-def _points(res: dict) -> list[tuple[float, float, float]]:
-    return sorted((res["alpha"] * float(rho), m["r2"], m["r2_no_sky"]) for rho, m in res["test"].items())
+def _points(res: dict, key: str) -> tuple[list[float], list[float]]:
+    """(sizes alpha x rho, values of ``key``) of one trained network, by size."""
+    pts = sorted((res["alpha"] * float(rho), m[key]) for rho, m in res["test"].items())
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+CURVE_PANELS = (("r2", "test R$^2$", "R$^2$, all pixels (the paper's score)"),
+                ("r2_no_sky", "test R$^2$", "R$^2$, pixels nearer than the sky"),
+                ("near_abs_rel", "AbsRel", "AbsRel, pixels nearer than {near:g} m"))
 
 
 def _curves_png(results: dict) -> bytes:
@@ -76,77 +88,119 @@ def _curves_png(results: dict) -> bytes:
 
     from cadence_bullet.plotting import png_bytes
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), dpi=110)
-    statics = sorted((r["alpha"], r["test"]["1"]) for n, r in results.items() if n.startswith("static"))
-    for ax, key, title in ((axes[0], "r2", "R$^2$, all pixels (the paper's score)"),
-                           (axes[1], "r2_no_sky", "R$^2$, pixels nearer than the sky")):
-        ax.plot([a for a, _ in statics], [m[key] for _, m in statics], "o--", mfc="none", label="static")
+    fig, axes = plt.subplots(1, len(CURVE_PANELS), figsize=(13, 4.0), dpi=110)
+    statics = sorted((r["alpha"], name) for name, r in results.items() if name.startswith("static"))
+    near = next(iter(next(iter(results.values()))["test"].values())).get("near_m", NEAR_RANGE_M)
+    for ax, (key, ylabel, title) in zip(axes, CURVE_PANELS, strict=True):
+        values = []
+        xs = [a for a, _ in statics]
+        ys = [results[name]["test"]["1"][key] for _, name in statics]
+        ax.plot(xs, ys, "o--", mfc="none", label="static networks")
+        values += ys
         for name, style in (("slim-I", "s-"), ("slim-II", "^-")):
-            pts = _points(results[name])
-            ax.plot([p[0] for p in pts], [p[1 if key == "r2" else 2] for p in pts], style,
-                    label=f"slimmable {name[5:]} (rho {', '.join(f'{float(r):g}' for r in results[name]['rhos'])})")
+            if name not in results:
+                continue
+            xs, ys = _points(results[name], key)
+            rhos = ", ".join(f"{float(r):g}" for r in results[name]["rhos"])
+            ax.plot(xs, ys, style, label=f"slimmable {name[5:]} (rho {rhos})")
+            values += ys
+        finite = [v for v in values if np.isfinite(v)]
+        if finite:  # every point inside the axes, with a margin
+            lo, hi = min(finite), max(finite)
+            pad = 0.06 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-3)
+            ax.set_ylim(lo - pad, hi + pad)
         ax.set_xscale("log", base=2)
         ax.set_xlabel("network size alpha x rho")
-        ax.set_ylabel("test R$^2$")
-        ax.set_title(title, fontsize=9)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title.format(near=near), fontsize=9)
         ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     return png_bytes(fig)
 
 
 def _table(results: dict) -> str:
-    lines = ["| network | size (alpha x rho) | test R2 | R2 without sky | AbsRel | RMSE [m] | delta1 |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| network | size (alpha x rho) | test R2 | R2 without sky | AbsRel | RMSE [m] | delta1 | "
+             f"AbsRel < {NEAR_RANGE_M:g} m | delta1 < {NEAR_RANGE_M:g} m |", "|---|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         for rho, m in sorted(r["test"].items(), key=lambda kv: -float(kv[0])):
             lines.append(f"| {name} (rho {float(rho):g}) | {r['alpha'] * float(rho):g} | {m['r2']:.4f} | "
-                         f"{m['r2_no_sky']:.4f} | {m['abs_rel']:.3f} | {m['rmse']:.2f} | {m['delta1']:.3f} |")
+                         f"{m['r2_no_sky']:.4f} | {m['abs_rel']:.3f} | {m['rmse']:.2f} | {m['delta1']:.3f} | "
+                         f"{m['near_abs_rel']:.3f} | {m['near_delta1']:.3f} |")
     return "\n".join(lines) + "\n"
 
 
-def _finding(results: dict, alpha: int) -> str:
-    static_top = results[f"static-{alpha}"]["test"]["1"]["r2"]
-    slim_i = results["slim-I"]["test"]["1"]["r2"]
-    slim_ii = results["slim-II"]["test"]["1"]["r2"]
+def _finding(results: dict, alpha: int, epochs: int, max_train_images: int) -> str:
+    static_top = results[f"static-{alpha}"]["test"]["1"]
+    slim_i, slim_ii = results["slim-I"]["test"], results["slim-II"]["test"]
     verdict = lambda ok: "holds" if ok else "does not hold"  # noqa: E731
-    return (f"At the largest size (alpha = {alpha}), slimmable configuration I reaches test R2 {slim_i:.4f} "
-            f"against the static network's {static_top:.4f}: the paper's finding that slimmable networks match "
-            f"or beat static ones at their largest size {verdict(slim_i >= static_top)} here. Configuration II "
-            f"(rho = 1, 1/32, 1/64) reaches {slim_ii:.4f} at full width against configuration I's {slim_i:.4f}: "
-            f"the paper's finding that a wider rho range costs accuracy {verdict(slim_ii < slim_i)} here.\n")
+    budget = f"{epochs} epochs of {max_train_images or 'all the'} training images each"
+    lines = [f"Every network trained with the same budget: {budget}.",
+             f"At the largest size (alpha = {alpha}), slimmable configuration I reaches test R2 "
+             f"{slim_i['1']['r2']:.4f} "
+             f"(near-range AbsRel {slim_i['1']['near_abs_rel']:.3f}) against the static network's "
+             f"{static_top['r2']:.4f} ({static_top['near_abs_rel']:.3f}): the paper's finding that slimmable networks "
+             f"match or beat static ones at their largest size {verdict(slim_i['1']['r2'] >= static_top['r2'])} "
+             f"here on R2, and {verdict(slim_i['1']['near_abs_rel'] <= static_top['near_abs_rel'])} on near-range "
+             f"AbsRel.",
+             f"Configuration II (rho = 1, 1/32, 1/64) reaches {slim_ii['1']['r2']:.4f} at full width against "
+             f"configuration I's {slim_i['1']['r2']:.4f}: the paper's finding that a wider rho range costs accuracy "
+             f"{verdict(slim_ii['1']['r2'] < slim_i['1']['r2'])} here."]
+    for name, res in (("I", slim_i), ("II", slim_ii)):
+        lines.append(f"Configuration {name} per size: " + "; ".join(
+            f"{alpha * float(rho):g}: R2 {m['r2']:.4f}, AbsRel {m['abs_rel']:.3f}, near AbsRel {m['near_abs_rel']:.3f}"
+            for rho, m in sorted(res.items(), key=lambda kv: -float(kv[0]))) + ".")
+    return "\n".join(lines) + "\n"
 
 
-def _examples_png(out: Path, results: dict, test, n: int = 3) -> bytes:
+def _examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
+    """For ``n`` test images, one row per family (static networks, slimmable I, slimmable II): the
+    RGB image, the ground truth, then the predictions from the largest size down, on one log colour
+    scale in metres (the colour bar)."""
     import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
 
-    from cadence_bullet.data.preview import colourise_depth
     from cadence_bullet.plotting import png_bytes
 
     picks = np.linspace(0, len(test) - 1, n + 2).astype(int)[1:-1]
-    static_names = sorted((r["alpha"], name) for name, r in results.items() if name.startswith("static"))
-    cols = [("static", name, 1.0, r_alpha) for r_alpha, name in static_names[::-1]]
-    slim = load_model(out / "slim-I")
-    cols += [("slim-I", "slim-I", rho, slim.alpha * rho) for rho in slim.rhos]
-    models = {name: load_model(out / name) for _, name, _, _ in cols if name != "slim-I"}
-    models["slim-I"] = slim
-    fig, axes = plt.subplots(n, 2 + len(cols), figsize=(2.0 * (2 + len(cols)), 1.35 * n + 0.5), dpi=100)
+    families = [("static", [(name, 1.0, r["alpha"]) for name, r in sorted(
+        ((name, r) for name, r in results.items() if name.startswith("static")), key=lambda kv: -kv[1]["alpha"])])]
+    for name in ("slim-I", "slim-II"):
+        if name in results:
+            r = results[name]
+            families.append((f"slimmable {name[5:]}", [(name, float(rho), r["alpha"] * float(rho))
+                                                       for rho in sorted(r["rhos"], reverse=True)]))
+    models = {name: load_model(out / name) for _, cols in families for name, _, _ in cols}
+    max_depth = next(iter(models.values())).max_depth
+    norm = LogNorm(1.0, max_depth)
+    width = 2 + max(len(cols) for _, cols in families)
+    rows = n * len(families)
+    fig, axes = plt.subplots(rows, width, figsize=(1.7 * width + 0.8, 1.05 * rows + 0.4), dpi=100, squeeze=False)
+    image = None
     with torch.no_grad():
-        for row, i in enumerate(picks):
+        for k, i in enumerate(picks):
             item = test[int(i)]
             rgb, gt = item["rgb"], item["depth"][0].numpy()
-            axes[row, 0].imshow(rgb.permute(1, 2, 0).numpy())
-            axes[row, 1].imshow(colourise_depth(gt))
-            for c, (kind, name, rho, size) in enumerate(cols, start=2):
-                net = models[name]
-                net.set_width(rho)
-                pred = net(rgb[None])[0, 0].numpy()
-                axes[row, c].imshow(colourise_depth(pred))
-                if row == 0:
-                    axes[row, c].set_title(f"{kind} {size:g}", fontsize=8)
-    axes[0, 0].set_title("RGB", fontsize=8)
-    axes[0, 1].set_title("ground truth", fontsize=8)
+            for f, (family, cols) in enumerate(families):
+                row = axes[k * len(families) + f]
+                row[0].imshow(rgb.permute(1, 2, 0).numpy())
+                row[0].set_ylabel(family, fontsize=7)
+                row[1].imshow(np.clip(gt, 1.0, max_depth), cmap="turbo_r", norm=norm)
+                for c, (name, rho, size) in enumerate(cols, start=2):
+                    net = models[name]
+                    net.set_width(rho)
+                    pred = net(rgb[None])[0, 0].numpy()
+                    image = row[c].imshow(np.clip(pred, 1.0, max_depth), cmap="turbo_r", norm=norm)
+                    row[c].set_title(f"{family.split()[0]} {size:g}", fontsize=7)
+    axes[0, 0].set_title("RGB", fontsize=7)
+    axes[0, 1].set_title("ground truth", fontsize=7)
     for ax in axes.ravel():
-        ax.axis("off")
-    fig.tight_layout()
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if not ax.images:
+            ax.axis("off")
+    fig.tight_layout(rect=(0, 0, 0.93, 1))
+    bar = fig.colorbar(image, ax=axes.ravel().tolist(), fraction=0.02, pad=0.01)
+    bar.set_label("depth [m] (log scale)", fontsize=8)
     return png_bytes(fig)

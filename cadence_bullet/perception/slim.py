@@ -106,3 +106,34 @@ def set_width(model: nn.Module, rho: float) -> None:
     for m in model.modules():
         if isinstance(m, (_Slim, SwitchableBatchNorm2d)):
             m.rho = float(rho)
+
+
+@torch.no_grad()
+def calibrate_batch_norm(model: nn.Module, batches: list[torch.Tensor], rhos: tuple[float, ...]) -> None:
+    """Re-estimate every width's batch-norm statistics as plain averages over ``batches``.
+
+    Training keeps running statistics with momentum while the weights move; a narrow width's lag
+    behind its weights most (the US-Nets authors, Yu & Huang 2019, recompute them after training).
+    Here each width's statistics are reset and averaged over the same images, with the model in
+    train mode and no gradients; the weights are not touched. Leaves the model in eval mode at the
+    widest width.
+
+    Args:
+        batches: model inputs, each (N, 3, H, W).
+        rhos: the widths to calibrate.
+    """
+    norms = [m for m in model.modules() if isinstance(m, SwitchableBatchNorm2d)]
+    model.train()
+    for rho in rhos:
+        set_width(model, rho)
+        chosen = [m.bns[m.index(rho)] for m in norms]
+        saved = [bn.momentum for bn in chosen]
+        for bn in chosen:
+            bn.reset_running_stats()
+            bn.momentum = None  # None: a cumulative average over the batches, not an exponential one
+        for x in batches:
+            model(x)
+        for bn, momentum in zip(chosen, saved, strict=True):
+            bn.momentum = momentum
+    set_width(model, max(rhos))
+    model.eval()

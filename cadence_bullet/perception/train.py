@@ -1,14 +1,15 @@
-"""Train the slimmable depth network: every optimizer step sums the L1 loss over all widths,
+"""Train the slimmable depth network: every optimizer step sums the depth loss over all widths,
 largest first (optionally with in-place distillation from the full width), AdamW with weight
-decay, cosine learning rate, flips and colour jitter, validation each epoch, early stopping, the
-best checkpoint as safetensors plus a JSON config, TensorBoard logs, resumable after a kill.
+decay, cosine learning rate, flips and colour jitter, every width's batch-norm statistics
+recomputed before each validation, early stopping, the best checkpoint as safetensors plus a JSON
+config, TensorBoard logs, resumable after a kill.
 
 Output folder::
 
     config.json          the network (alpha, rhos, max_depth), image size, training config, data set
     best.safetensors     weights of the best validation epoch
     last.pt              weights, optimizer, scheduler, epoch, counters (resume; weights_only load)
-    history.json         per-epoch losses and validation metrics
+    history.json         per-epoch training loss, validation metrics, learning rate, seconds
     tb/                  TensorBoard events
 """
 
@@ -18,6 +19,7 @@ import dataclasses
 import io
 import json
 import math
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,16 +27,42 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from cadence_bullet.config import MDEConfig
+from cadence_bullet.config import DEPTH_LOSSES, MDEConfig
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet
+from cadence_bullet.perception.slim import calibrate_batch_norm
+
+LOSS_FLOOR_M = 0.5
+"""Depths are floored here (metres) before a log or an inverse: the camera's near plane is 0.1 m,
+the metrics start at 1 m."""
+
+
+def depth_loss(pred: torch.Tensor, target: torch.Tensor, kind: str, max_depth: float) -> torch.Tensor:
+    """Mean per-pixel loss between two (N, 1, H, W) depth maps in metres.
+
+    ``l1``: |pred - target| / max_depth, the paper's (every metre weighs the same, so the far street
+    and the sky dominate); ``log_l1``: |log pred - log target| (a relative error: 1 m at 4 m weighs
+    as much as 8 m at 32 m); ``inv_l1``: |f / pred - f / target| with f the 0.5 m floor (weighs the
+    nearest pixels most).
+    """
+    if kind == "l1":
+        return (pred - target).abs().mean() / max_depth
+    p, t = pred.clamp_min(LOSS_FLOOR_M), target.clamp_min(LOSS_FLOOR_M)
+    if kind == "log_l1":
+        return (p.log() - t.log()).abs().mean()
+    if kind == "inv_l1":
+        return (LOSS_FLOOR_M / p - LOSS_FLOOR_M / t).abs().mean()
+    raise ValueError(f"unknown depth loss {kind!r}; one of {', '.join(DEPTH_LOSSES)}")
 
 
 def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Tensor, depth: torch.Tensor,
-               distill: bool = False) -> dict[float, float]:
-    """One optimizer step: L1 (on depth / max_depth) summed over every width, largest first.
+               distill: bool = False, loss: str = "l1") -> dict[float, float]:
+    """One optimizer step: ``loss`` (see :func:`depth_loss`) summed over every width, largest first;
+    with ``distill`` every narrower width also learns the full width's prediction (in-place
+    distillation; with a fixed set of widths every step trains all of them, the largest and the
+    smallest included, which the sandwich rule asks for).
 
     Args:
         rgb: (N, 3, H, W) uint8 or float in [0, 255]; depth: (N, 1, H, W) metres.
@@ -44,18 +72,17 @@ def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Te
     """
     net.train()
     opt.zero_grad(set_to_none=True)
-    scale = 1.0 / net.max_depth
     losses, teacher = {}, None
     for rho in net.rhos:  # sorted largest first
         net.set_width(rho)
         pred = net(rgb)
-        loss = (pred - depth).abs().mean() * scale
+        value = depth_loss(pred, depth, loss, net.max_depth)
         if distill and teacher is not None:
-            loss = loss + (pred - teacher).abs().mean() * scale
-        loss.backward()  # one backward per width keeps memory at one graph; gradients add up
+            value = value + depth_loss(pred, teacher, loss, net.max_depth)
+        value.backward()  # one backward per width keeps memory at one graph; gradients add up
         if teacher is None:
             teacher = pred.detach()
-        losses[rho] = float(loss.detach())
+        losses[rho] = float(value.detach())
     opt.step()
     return losses
 
@@ -104,6 +131,18 @@ def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=
     return out
 
 
+def _calibration_batches(ds, cfg: MDEConfig, seed: int) -> list[torch.Tensor]:
+    """The first ``cfg.bn_calibration_images`` training images of a fixed shuffle, not augmented."""
+    loader = _batches(ds, cfg.batch_size, True, seed + 7919, cfg.bn_calibration_images)
+    return [b["rgb"].contiguous(memory_format=torch.channels_last) for b in loader]
+
+
+def _selection_metric(loss: str) -> str:
+    """The validation metric (mean over widths) that picks the best epoch: RMSE for the paper's L1,
+    AbsRel for the losses that weigh near range."""
+    return "rmse" if loss == "l1" else "abs_rel"
+
+
 def _save_checkpoint(path: Path, net, opt, sched, state: dict) -> None:
     buf = io.BytesIO()
     torch.save({"model": net.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
@@ -149,10 +188,13 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         sched.load_state_dict(ck["scheduler"])
         state = {k: ck[k] for k in state}
         log(f"resuming {out} after epoch {state['epoch']}")
+    # channels-last: oneDNN's CPU convolutions train 1.1-1.3x faster (measured at batch 32 and 16)
+    net = net.to(memory_format=torch.channels_last)
     writer = SummaryWriter(str(out / "tb"))
     gen = torch.Generator()
     while state["epoch"] < cfg.epochs and state["bad_epochs"] < cfg.patience:
         epoch = state["epoch"]
+        started = time.perf_counter()
         gen.manual_seed(seed * 1000 + epoch)
         loader = _batches(train_ds, cfg.batch_size, True, seed * 1000 + epoch, cfg.max_train_images)
         sums = {r: 0.0 for r in net.rhos}
@@ -160,20 +202,24 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         for batch in tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress,
                           leave=False):
             rgb, depth = augment(batch["rgb"], batch["depth"], gen)
-            for r, v in train_step(net, opt, rgb, depth, cfg.distill).items():
+            rgb = rgb.contiguous(memory_format=torch.channels_last)
+            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss).items():
                 sums[r] += v
             steps += 1
         sched.step()
+        if cfg.bn_calibration_images:
+            calibrate_batch_norm(net, _calibration_batches(train_ds, cfg, seed), net.rhos)
         val = evaluate(net, val_ds)
-        val_loss = float(np.mean([v["rmse"] for v in val.values()]))
+        val_loss = float(np.mean([v[_selection_metric(cfg.loss)] for v in val.values()]))
         train_loss = {f"{r:g}": s / max(steps, 1) for r, s in sums.items()}
         for r, v in train_loss.items():
-            writer.add_scalar(f"train/l1_rho{r}", v, epoch)
+            writer.add_scalar(f"train/loss_rho{r}", v, epoch)
         for r, v in val.items():
             writer.add_scalar(f"val/r2_rho{r}", v["r2"], epoch)
             writer.add_scalar(f"val/rmse_rho{r}", v["rmse"], epoch)
         writer.flush()
-        state["history"].append({"epoch": epoch + 1, "train_l1": train_loss, "val": val, "lr": sched.get_last_lr()[0]})
+        state["history"].append({"epoch": epoch + 1, "train_loss": train_loss, "val": val, "lr": sched.get_last_lr()[0],
+                                 "seconds": time.perf_counter() - started})
         improved = val_loss < state["best_loss"]
         if improved:
             state.update(best_loss=val_loss, best_epoch=epoch + 1, bad_epochs=0)
@@ -251,20 +297,27 @@ def load_model(folder: str | Path) -> SlimmableDepthNet:
 
 
 def evaluate_model(model_dir: str | Path, dataset: str | Path | None = None) -> dict:
-    """Metrics per width on the test split of ``dataset`` (default: the one the model was trained
-    on) and on its hold-out-quadrant part; written to the model folder's ``metrics.json``."""
+    """Metrics per width on the test split of ``dataset`` and on its hold-out-quadrant part.
+
+    The model's own data set (the default) is written to the model folder's ``metrics.json``;
+    another one (an unseen world's) to ``metrics-DATASET.json`` beside it, DATASET the data set
+    folder's name. The returned dict says where under ``written_to``.
+    """
     from cadence_bullet.data.dataset import RGBDDataset
     from cadence_bullet.world.grid import in_holdout
 
     net = load_model(model_dir)
-    if dataset is None:
-        try:
-            dataset = json.loads((Path(model_dir) / "config.json").read_text())["dataset"]["dir"]
-        except (KeyError, ValueError) as e:
+    try:
+        own = Path(json.loads((Path(model_dir) / "config.json").read_text())["dataset"]["dir"])
+    except (KeyError, ValueError) as e:
+        if dataset is None:
             raise DatasetError(f"{Path(model_dir) / 'config.json'}: names no dataset ({e}); give --dataset") from None
-    ds = RGBDDataset(dataset, "test")
+        own = None
+    ds = RGBDDataset(own if dataset is None else dataset, "test")
     holdout = lambda pose: in_holdout(pose[:, 0], pose[:, 1])  # noqa: E731 (pose: (N, 5) x, y, z, yaw, pitch)
     metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
                "dataset": str(ds.folder), "n_test": len(ds)}
-    atomic_write_json(Path(model_dir) / "metrics.json", metrics)
-    return metrics
+    is_own = own is not None and ds.folder.resolve() == own.resolve()
+    path = Path(model_dir) / ("metrics.json" if is_own else f"metrics-{ds.folder.name}.json")
+    atomic_write_json(path, metrics)
+    return {**metrics, "written_to": str(path)}

@@ -54,6 +54,29 @@ def test_switchable_batch_norm_keeps_separate_statistics():
     assert not torch.allclose(bn.bns[0].running_mean[:2], bn.bns[1].running_mean)
 
 
+def test_batch_norm_calibration_averages_each_widths_statistics():
+    from cadence_bullet.perception.slim import calibrate_batch_norm
+
+    net = SlimmableDepthNet(32, (1.0, 0.5)).train()
+    x = _rgb(8, h=32, w=64, seed=3)  # multiples of 16: no padding between the input and the first norm
+    for m in net.modules():  # statistics that lag far behind the weights
+        if isinstance(m, torch.nn.BatchNorm2d):
+            m.running_mean.fill_(5.0)
+    weights = {k: v.clone() for k, v in net.state_dict().items() if "running" not in k and "batches" not in k}
+    calibrate_batch_norm(net, [x[:4], x[4:]], (1.0, 0.5))
+    assert not net.training and net.rho == 1.0
+    assert all(torch.equal(v, net.state_dict()[k]) for k, v in weights.items())  # only statistics change
+    for rho, k in ((1.0, 0), (0.5, 1)):
+        net.set_width(rho)
+        bn = net.enc_bn[0].bns[k]
+        with torch.no_grad():
+            feats = net.enc[0]((x.float() - net.mean) / net.std)  # what the first norm sees at this width
+        # two half-batches of four: the average of their means is the mean over all eight images
+        # (float sums in another order: 1e-4)
+        assert torch.allclose(bn.running_mean, feats.mean(dim=(0, 2, 3)), atol=1e-4)
+        assert bn.num_batches_tracked == 2
+
+
 def test_unknown_width_is_a_clear_error():
     net = SlimmableDepthNet(32, (1.0, 0.5))
     with pytest.raises(ValueError, match=r"rho 0.3 is not one of the network's widths \[1.0, 0.5\]"):

@@ -10,9 +10,11 @@ from safetensors.torch import load_file
 from cadence_bullet.cli import main
 from cadence_bullet.config import apply_overrides, get_preset
 from cadence_bullet.data.collect import collect_rgbd
+from cadence_bullet.errors import ConfigError
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet
 from cadence_bullet.perception.train import load_model, train_mde, train_step
+from cadence_bullet.world.build import generate_world
 
 
 @pytest.fixture(scope="module")
@@ -37,6 +39,50 @@ def test_metrics_definitions():
     ss_res = float(((gt * 0.3) ** 2).sum())
     ss_tot = float(((gt - gt.mean()) ** 2).sum())
     assert r["r2"] == pytest.approx(1 - ss_res / ss_tot)
+
+
+def test_near_range_metrics_count_only_near_pixels():
+    gt = torch.tensor([2.0, 10.0, 40.0, 255.0]).view(1, 1, 2, 2)
+    pred = torch.tensor([2.2, 10.0, 80.0, 100.0]).view(1, 1, 2, 2)
+    m = DepthMetrics(near_m=32.0)
+    m.update(pred, gt)
+    r = m.compute()
+    assert r["near_pixels"] == 2 and r["pixels"] == 4
+    assert r["near_abs_rel"] == pytest.approx(0.05)  # (0.1 + 0) / 2: the far pixels' errors stay out
+    assert r["near_rmse"] == pytest.approx((0.04 / 2) ** 0.5)
+    assert r["near_delta1"] == 1.0 and r["delta1"] == 0.5
+    assert np.isnan(DepthMetrics(near_m=1.5).compute()["near_abs_rel"])  # no near pixel: NaN, not 0
+
+
+def test_depth_losses():
+    from cadence_bullet.perception.train import depth_loss
+
+    t = torch.tensor([1.0, 4.0, 100.0]).view(1, 1, 1, 3)
+    p = t * 2
+    assert float(depth_loss(p, t, "l1", 255.0)) == pytest.approx(105 / 3 / 255)
+    assert float(depth_loss(p, t, "log_l1", 255.0)) == pytest.approx(np.log(2))  # relative: each pixel the same
+    inv = float(depth_loss(p, t, "inv_l1", 255.0))
+    assert inv == pytest.approx(0.5 * (0.5 + 0.125 + 0.005) / 3)  # the nearest pixel weighs most
+    # below the 0.5 m floor neither log nor inverse blows up
+    assert np.isfinite(float(depth_loss(torch.zeros(1, 1, 1, 3), t, "log_l1", 255.0)))
+    with pytest.raises(ValueError, match="unknown depth loss"):
+        depth_loss(p, t, "l2", 255.0)
+    with pytest.raises(ConfigError, match="mde.loss"):
+        apply_overrides(get_preset("tiny"), {"mde": {"loss": "l2"}})
+
+
+@pytest.mark.numerics
+@pytest.mark.parametrize("loss", ["l1", "log_l1", "inv_l1"])
+def test_every_loss_and_distillation_lower_every_widths_loss(loss):
+    torch.manual_seed(0)
+    net = SlimmableDepthNet(16, (1.0, 0.5))
+    opt = torch.optim.AdamW(net.parameters(), 5e-3)
+    x = torch.randint(0, 255, (4, 3, 32, 32), dtype=torch.uint8)
+    y = x.float().mean(1, keepdim=True) + 1
+    first = train_step(net, opt, x, y, distill=True, loss=loss)
+    for _ in range(30):
+        last = train_step(net, opt, x, y, distill=True, loss=loss)
+    assert all(last[r] < first[r] for r in (1.0, 0.5))
 
 
 @pytest.mark.numerics
@@ -79,7 +125,19 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
     metrics = json.loads((tmp_path / "full" / "metrics.json").read_text())
     assert set(metrics["test"]) == {"1", "0.5", "0.25", "0.125"} and "holdout_quadrant" in metrics
     assert all(-10 < v["r2"] <= 1 for v in metrics["test"].values())
-    assert "R2" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "R2" in out and "< 32 m: AbsRel" in out
+    assert all(0 <= v["near_abs_rel"] and 0 <= v["near_delta1"] <= 1 for v in metrics["test"].values())
+    # another data set (an unseen world's) is written beside, the model's own metrics stay
+    tiny = get_preset("tiny")
+    generate_world(tiny.world, 8, "tiny", tmp_path / "tiny-8")
+    other = tmp_path / "other-world"
+    collect_rgbd(tmp_path / "tiny-8", other, apply_overrides(tiny, {"collect": {"n_samples": 16, "shard_size": 16}}),
+                 seed=8, progress=False)
+    before = (tmp_path / "full" / "metrics.json").read_bytes()
+    assert main(["mde", "eval", "--model", str(tmp_path / "full"), "--dataset", str(other)]) == 0
+    assert (tmp_path / "full" / "metrics.json").read_bytes() == before
+    assert json.loads((tmp_path / "full" / "metrics-other-world.json").read_text())["dataset"] == str(other)
     with pytest.raises(Exception, match="other settings"):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
