@@ -217,8 +217,10 @@ def cmd_mde_eval(args: argparse.Namespace) -> int:
         for rho, m in metrics[split].items():
             print(f"{split:16s} rho {rho:>6s}: R2 {m['r2']:.4f}  R2 w/o sky {m['r2_no_sky']:.4f}  "
                   f"AbsRel {m['abs_rel']:.3f}  RMSE {m['rmse']:.2f} m  "
-                  f"RMSElog {m['rmse_log']:.3f}  d1 {m['delta1']:.3f}  d2 {m['delta2']:.3f}  d3 {m['delta3']:.3f}")
-    print(f"wrote {Path(args.model) / 'metrics.json'}")
+                  f"RMSElog {m['rmse_log']:.3f}  d1 {m['delta1']:.3f}  d2 {m['delta2']:.3f}  d3 {m['delta3']:.3f}  "
+                  f"< {m['near_m']:g} m: AbsRel {m['near_abs_rel']:.3f}  RMSE {m['near_rmse']:.2f} m  "
+                  f"d1 {m['near_delta1']:.3f}")
+    print(f"wrote {metrics['written_to']}")
     return 0
 
 
@@ -254,6 +256,21 @@ def _nav_inputs(args: argparse.Namespace) -> tuple[Path, Path]:
     return (args.cache or folders.cache(world)), (args.paths or folders.paths(world))
 
 
+def _predictions_name(choice: str | None) -> str | None:
+    """A model folder or the 16-hex name of its predictions in a cache -> that name (None: latest)."""
+    if choice is None:
+        return None
+    if Path(choice).is_dir():
+        from cadence_bullet.perception.train import model_checksum
+
+        return model_checksum(choice)
+    if len(choice) == 16 and all(c in "0123456789abcdef" for c in choice):
+        return choice
+    from cadence_bullet.errors import ConfigError
+
+    raise ConfigError(f"--predictions {choice}: neither a model folder nor the 16-hex name of a model's predictions")
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     import torch
 
@@ -269,7 +286,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": args.timesteps}})
         args.out = args.resume
         r = train_policy(record["cache"], record["paths"], args.resume, cfg, record["mode"],
-                         static_rho=record["static_rho"], seed=record["seed"], progress=not args.quiet)
+                         static_rho=record["static_rho"], seed=record["seed"], progress=not args.quiet,
+                         predictions=(record.get("inputs") or {}).get("predictions"))
     else:
         if args.world is None or args.out is None:
             from cadence_bullet.errors import ConfigError
@@ -278,7 +296,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         cfg, seed = _config(args)
         cache, paths = _nav_inputs(args)
         r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
-                         progress=not args.quiet)
+                         progress=not args.quiet, predictions=_predictions_name(args.predictions))
     t = r["test"]
     print(f"{args.out}: {r['timesteps']} steps, best validation success {r['best_val_success']:.3f}; test success "
           f"{t['success_rate']:.3f}, mean energy {t['mean_energy_mJ']:.1f} mJ, mean steps {t['mean_steps']:.1f}")
@@ -424,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
     tr.add_argument("--rhos", type=_floats, default=None, help="adaptive widths, e.g. 1,0.5,0.25,0.125,0")
     tr.add_argument("--static-rho", type=_finite, default=1.0, help="width of the static pipeline")
+    tr.add_argument("--predictions", default=None,
+                    help="the depth network whose cached predictions the policy sees: its model folder or "
+                         "16-hex name (default: the network predicted into the cache last)")
     tr.add_argument("--timesteps", type=_count, default=None)
     tr.add_argument("--out", type=Path, default=None, help="run folder")
     tr.add_argument("--resume", type=Path, default=None,

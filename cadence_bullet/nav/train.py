@@ -73,11 +73,14 @@ def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: V
 
 
 def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
-                 static_rho: float = 1.0, seed: int = 0, progress: bool = False) -> dict:
+                 static_rho: float = 1.0, seed: int = 0, progress: bool = False, predictions: str | None = None
+                 ) -> dict:
+    """``predictions``: which depth network's predictions in the cache the policy sees (its 16-hex
+    name; None: the cache's latest)."""
     out = Path(out)
     d = cfg.dqn
     # the envs check the inputs (cache, paths, one world) before anything is written to the run folder
-    vec = training_envs(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed)
+    vec = training_envs(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=predictions)
     env = vec.envs[0]  # the warm start's
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1,
                              backend=env.backend)

@@ -372,6 +372,43 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
 
 
+@pytest.mark.slow
+def test_a_policy_sees_the_predictions_it_names_and_keeps_them_on_resume(nav_data, tmp_path, capsys):
+    """Two networks' predictions in one cache: --predictions picks the older one over the latest, and
+    a resumed run keeps the predictions it was trained on; a name the cache lacks is one clear line."""
+    import json
+    import shutil
+
+    from cadence_bullet.cli import main
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.perception.predict import predict_into_cache
+    from cadence_bullet.perception.train import model_checksum, train_mde
+
+    cache, paths, cfg = nav_data
+    first = cache.parent / "model"
+    own_cache = tmp_path / "cache"
+    shutil.copytree(cache, own_cache)
+    second = tmp_path / "model-2"
+    train_mde(cache.parent / "ds", second, apply_overrides(cfg.mde, {"epochs": 1}), seed=2, progress=False,
+              log=lambda *a: None)
+    predict_into_cache(own_cache, second, progress=False)
+    assert model_checksum(first) != model_checksum(second)
+    assert json.loads((own_cache / "manifest.json").read_text())["latest_predictions"] == model_checksum(second)
+    run = tmp_path / "run"
+    common = ["--preset", "tiny", "--world", str(tmp_path), "--cache", str(own_cache), "--paths", str(paths),
+              "--mode", "static", "--static-rho", "0.5", "--quiet", "--threads", "1"]
+    assert main(["train", *common, "--predictions", str(first), "--timesteps", "200", "--out", str(run)]) == 0
+    assert json.loads((run / "config.json").read_text())["inputs"]["predictions"] == model_checksum(first)
+    assert main(["train", "--resume", str(run), "--timesteps", "300", "--quiet", "--threads", "1"]) == 0
+    assert json.loads((run / "config.json").read_text())["inputs"]["predictions"] == model_checksum(first)
+    capsys.readouterr()
+    assert main(["train", *common, "--predictions", "0123456789abcdef", "--out", str(tmp_path / "r2")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "0123456789abcdef" in err and "cadence mde predict" in err
+    assert main(["train", *common, "--predictions", "not-a-model", "--out", str(tmp_path / "r3")]) != 0
+    assert "neither a model folder nor" in capsys.readouterr().err
+
+
 def test_the_algorithm_switch_builds_each_variant(nav_data):
     """dqn.algorithm picks the class in one place; 'dqn' is SB3's own (max target), refused with DQfD."""
     from stable_baselines3 import DQN
