@@ -37,20 +37,28 @@ def run(seed: int = 7, log=print) -> dict:
                 f"{b:7.2f} ms   overhead {a / b:.2f}x")
     out["slim_overhead_max"] = max(out["slim_overhead"].values())
 
-    # training throughput: the quick shape, every step sums the loss over all four widths
+    # training throughput: the quick recipe (its batch and loss, every step sums the loss over all four
+    # widths), channels-last as train_mde runs it against the default contiguous layout
     from cadence_bullet.perception.train import train_step
 
-    cam = get_preset("quick").camera
-    net = SlimmableDepthNet(*SHAPES["quick"])
-    opt = torch.optim.AdamW(net.parameters(), 1e-3)
-    x = torch.from_numpy(benchmark_images(None, 16, cam.height_px, cam.width_px, seed)).permute(0, 3, 1, 2)
-    y = torch.rand(16, 1, cam.height_px, cam.width_px) * 100 + 1
-    train_step(net, opt, x, y)
-    t, n = time.perf_counter(), 0
-    while time.perf_counter() - t < 5.0:
-        train_step(net, opt, x, y)
-        n += len(x)
-    out["train_images_per_s"] = round(n / (time.perf_counter() - t), 1)
-    log(f"training (quick shape, batch 16, 4 widths per step): {out['train_images_per_s']:.0f} images/s")
+    q = get_preset("quick")
+    cam, bs = q.camera, q.mde.batch_size
+    x = torch.from_numpy(benchmark_images(None, bs, cam.height_px, cam.width_px, seed)).permute(0, 3, 1, 2)
+    y = torch.rand(bs, 1, cam.height_px, cam.width_px) * 100 + 1
+    for key, layout in (("train_images_per_s_contiguous", torch.contiguous_format),
+                        ("train_images_per_s", torch.channels_last)):
+        net = SlimmableDepthNet(*SHAPES["quick"]).to(memory_format=layout)
+        opt = torch.optim.AdamW(net.parameters(), 1e-3)
+        xs = x.contiguous(memory_format=layout)
+        train_step(net, opt, xs, y, loss=q.mde.loss)
+        t, n = time.perf_counter(), 0
+        while time.perf_counter() - t < 5.0:
+            train_step(net, opt, xs, y, loss=q.mde.loss)
+            n += len(x)
+        out[key] = round(n / (time.perf_counter() - t), 1)
+    out["train_channels_last_speedup"] = round(out["train_images_per_s"] / out["train_images_per_s_contiguous"], 2)
+    log(f"training (quick recipe, batch {bs}, 4 widths per step): {out['train_images_per_s']:.0f} images/s "
+        f"channels-last, {out['train_images_per_s_contiguous']:.0f} contiguous "
+        f"({out['train_channels_last_speedup']:.2f}x)")
     log(f"target: slimmed within 1.3x of static ({out['slim_overhead_max']:.2f}x worst)")
     return out

@@ -56,11 +56,14 @@ class SlimmableDepthNet(nn.Module):
         self.act = nn.SELU()
         self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
         self.register_buffer("std", torch.tensor(RGB_STD).view(1, 3, 1, 1) * 255.0)
-        self.rho = rhos[0]
+
+    @property
+    def rho(self) -> float:
+        """The width the network runs at (every slimmable layer holds the same one)."""
+        return self.head_bn.rho
 
     def set_width(self, rho: float) -> None:
         set_width(self, rho)
-        self.rho = float(rho)
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         n, _, h, w = rgb.shape

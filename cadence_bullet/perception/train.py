@@ -188,10 +188,11 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         sched.load_state_dict(ck["scheduler"])
         state = {k: ck[k] for k in state}
         log(f"resuming {out} after epoch {state['epoch']}")
-    # channels-last: oneDNN's CPU convolutions train 1.1-1.3x faster (measured at batch 32 and 16)
+    # channels-last: oneDNN's CPU convolutions train 1.33x faster here (python -m cadence_bullet.bench mde)
     net = net.to(memory_format=torch.channels_last)
     writer = SummaryWriter(str(out / "tb"))
     gen = torch.Generator()
+    calibration = _calibration_batches(train_ds, cfg, seed) if cfg.bn_calibration_images else []
     while state["epoch"] < cfg.epochs and state["bad_epochs"] < cfg.patience:
         epoch = state["epoch"]
         started = time.perf_counter()
@@ -207,8 +208,8 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
                 sums[r] += v
             steps += 1
         sched.step()
-        if cfg.bn_calibration_images:
-            calibrate_batch_norm(net, _calibration_batches(train_ds, cfg, seed), net.rhos)
+        if calibration:
+            calibrate_batch_norm(net, calibration, net.rhos)
         val = evaluate(net, val_ds)
         val_loss = float(np.mean([v[_selection_metric(cfg.loss)] for v in val.values()]))
         train_loss = {f"{r:g}": s / max(steps, 1) for r, s in sums.items()}

@@ -71,6 +71,13 @@ def test_depth_losses():
         apply_overrides(get_preset("tiny"), {"mde": {"loss": "l2"}})
 
 
+def test_the_best_epoch_is_chosen_on_the_metric_the_loss_weighs():
+    from cadence_bullet.perception.train import _selection_metric
+
+    assert _selection_metric("l1") == "rmse"  # the paper's loss: metres
+    assert _selection_metric("log_l1") == _selection_metric("inv_l1") == "abs_rel"
+
+
 @pytest.mark.numerics
 @pytest.mark.parametrize("loss", ["l1", "log_l1", "inv_l1"])
 def test_every_loss_and_distillation_lower_every_widths_loss(loss):
