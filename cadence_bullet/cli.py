@@ -298,8 +298,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
                          progress=not args.quiet, predictions=_predictions_name(args.predictions))
     t = r["test"]
-    print(f"{args.out}: {r['timesteps']} steps, best validation success {r['best_val_success']:.3f}; test success "
-          f"{t['success_rate']:.3f}, mean energy {t['mean_energy_mJ']:.1f} mJ, mean steps {t['mean_steps']:.1f}")
+    print(f"{args.out}: {r['timesteps']} steps, best validation {r['selected_by']} {r['best_val_score']:.3f}; "
+          f"test success {t['success_rate']:.3f}, mean energy {t['mean_energy_mJ']:.1f} mJ, "
+          f"mean steps {t['mean_steps']:.1f}")
     return 0
 
 
@@ -330,7 +331,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     from cadence_bullet.nav.run import evaluate_run
 
-    summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args))
+    summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint)
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -466,6 +467,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--backend", choices=("cache", "live"), default="cache",
                      help="live: PyBullet drone and camera with the depth network in the loop")
     ev2.add_argument("--n-paths", type=_count, default=None, help="evaluate an even spread of this many paths")
+    ev2.add_argument("--checkpoint", choices=("best", "warm_start", "last"), default="best",
+                     help="which saved model: the best on validation (default), the warm start before RL, the last")
     ev2.set_defaults(func=cmd_evaluate)
     return parser
 

@@ -315,8 +315,10 @@ class NavConfig:
     """Penalty every step."""
     distance_scale_per_m: float = 0.01
     """Weight of the distance to the target in the step reward, per metre (paper: 1)."""
-    energy_scale_per_mj: float = 0.001
-    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1)."""
+    energy_scale_per_mj: float = 0.004
+    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1). With the
+    quick profile rho 1 then costs 0.79 reward a step against the step penalty's 1; at 0.001 the
+    widths' price differences (0.04 a step between rho 1/2 and 1/8) were below what TD resolved."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
     range_in_vec: bool = True
@@ -354,8 +356,9 @@ class DQNConfig:
     algorithm: Algorithm = "double_dqn"
     """'double_dqn' (the paper's; with DQfD's demonstrations where the ``dqfd`` section asks for
     them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
-    total_timesteps: int = 100000
-    """Environment steps to train for."""
+    total_timesteps: int = 300000
+    """Environment steps to train for (RL runs at about 1,300 steps/s on 2 cores with the quick
+    defaults; at 100,000 steps validation success was still rising)."""
     learning_rate: float = 3e-4
     """Adam learning rate (for batch 256; 1e-4 was the rate of batch 32, scaled by the square root
     of the batch ratio)."""
@@ -392,6 +395,13 @@ class DQNConfig:
     start test success)."""
     cnn_features: int = 256
     """Width of the linear layer after the conv layers."""
+    q_head: Literal["joint", "factorised"] = "factorised"
+    """The Q head after the hidden layers: one output per (motion, width) pair (joint, the paper's)
+    or a state value plus a motion advantage plus a width advantage (factorised,
+    ``nav.dqn.FactorisedQHead``: the warm start's classifier then trains the motions alone and the
+    widths are learned by TD from the energy term; a dueling head where there is one width). On
+    quick, adaptive, seed 0: joint 39.3 % test success at 3.9 J per path, widths the classifier's
+    tie-breaks; factorised 45.8 % at 1.9 J, the best checkpoint from RL (README)."""
     depth_encoding: Literal["linear", "inverse"] = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
     checkpoint_steps: int = 50000
@@ -403,6 +413,7 @@ class DQNConfig:
                    self.gradient_steps, self.cnn_features, *self.cnn_channels) > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")
+        _check(self.q_head in ("joint", "factorised"), f"dqn.q_head {self.q_head!r} is not joint or factorised")
         _check(0 <= self.exploration_final_eps <= self.exploration_initial_eps <= 1,
                "dqn: 0 <= exploration_final_eps <= exploration_initial_eps <= 1")
 
@@ -443,10 +454,15 @@ class ValidationConfig:
     """Validation paths evaluated each time."""
     patience: int = 8
     """Validations without improvement before stopping."""
+    select: Literal["success", "return"] = "return"
+    """What the best model maximises on the validation paths: the success rate (the paper's
+    accuracy), or the mean return, the RL's own objective, which also prices the widths' energy
+    (success alone kept an adaptive warm start whose untrained widths all tie at rho 1)."""
 
     def __post_init__(self) -> None:
         _check(self.val_every_episodes > 0 and self.val_paths > 0 and self.patience > 0,
                "validation counts must be > 0")
+        _check(self.select in ("success", "return"), f"validation.select {self.select!r} is not success or return")
 
 
 @dataclass(frozen=True)
@@ -570,9 +586,9 @@ PRESETS: dict[str, Preset] = {
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,
                       exploration_initial_eps=1.0, n_envs=1, batch_size=32, target_update_interval=1000,
-                      cnn_channels=(32, 64, 64)),
+                      cnn_channels=(32, 64, 64), q_head="joint"),
         curriculum=CurriculumConfig(burn_in_episodes=10000, level_up_episodes=10000, level_up_success=0.0),
-        validation=ValidationConfig(val_every_episodes=10000, val_paths=1000, patience=10),
+        validation=ValidationConfig(val_every_episodes=10000, val_paths=1000, patience=10, select="success"),
         warm_start=WarmStartConfig(demo_paths=0),
         dqfd=DQfDConfig(demo_in_batch=0.0),
         collect=CollectConfig(n_samples=20000, shard_size=500),

@@ -43,6 +43,7 @@ def test_unknown_key_is_named(tmp_path):
     ({"world": 3}, "world: expected a mapping"),
     ({"dqn": {"n_envs": 0}}, "dqn sizes must be > 0"),
     ({"dqn": {"cnn_channels": [16, 0, 32]}}, "dqn sizes must be > 0"),
+    ({"dqn": {"q_head": "branching"}}, "dqn.q_head"),
 ])
 def test_bad_values_are_rejected(overrides, match):
     with pytest.raises(ConfigError, match=match):

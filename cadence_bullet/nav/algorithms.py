@@ -13,7 +13,7 @@ from stable_baselines3 import DQN
 
 from cadence_bullet.config import Preset
 from cadence_bullet.nav.dqfd import DQfD
-from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
+from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN, FactorisedQPolicy
 
 ALGORITHMS = {"double_dqn": DoubleDQN, "dqn": DQN}
 CLASSES = {c.__name__: c for c in (DoubleDQN, DQfD, DQN)}
@@ -30,11 +30,16 @@ def model_class(cfg: Preset) -> type:
 def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | None = None):
     """The model of ``cfg`` (its ``dqn`` and ``dqfd`` sections) on ``env`` (a CadenceNavEnv or a
     VecEnv of them, :func:`cadence_bullet.nav.env.training_envs`): the depth-stack CNN features
-    extractor, SB3's MultiInputPolicy, exploration over ``dqn.exploration_steps`` transitions."""
+    extractor, SB3's MultiInputPolicy (its factorised-head variant for ``dqn.q_head``
+    factorised), exploration over ``dqn.exploration_steps`` transitions."""
     cls, d, q = model_class(cfg), cfg.dqn, cfg.dqfd
     extra = ({"demo_fraction": q.demo_in_batch, "demo_margin": q.demo_margin, "demo_weight": q.demo_margin_weight}
              if cls is DQfD else {})
-    return cls("MultiInputPolicy", env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
+    policy, head = "MultiInputPolicy", {}
+    if d.q_head == "factorised":
+        nav_env = (env.envs[0] if hasattr(env, "envs") else env).unwrapped
+        policy, head = FactorisedQPolicy, {"n_widths": int(nav_env.action_space.n) // nav_env.n_motion}
+    return cls(policy, env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
                learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,
                gradient_steps=d.gradient_steps, target_update_interval=d.target_update_interval,
                exploration_fraction=min(1.0, d.exploration_steps / d.total_timesteps),
@@ -43,7 +48,7 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
                policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch),
                               "features_extractor_kwargs": {"depth_encoding": d.depth_encoding,
                                                             "channels": tuple(d.cnn_channels),
-                                                            "cnn_dim": d.cnn_features}}, **extra)
+                                                            "cnn_dim": d.cnn_features}, **head}, **extra)
 
 
 def load_model(path: str | Path, class_name: str = "DQfD", env=None):

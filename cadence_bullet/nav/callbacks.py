@@ -41,21 +41,27 @@ class CurriculumCallback(BaseCallback):
         return True
 
 
+SELECT_KEYS = {"success": "success_rate", "return": "mean_return"}
+"""validation.select -> the key of the validation summary that the best model maximises."""
+
+
 class ValidationCallback(EventCallback):
     """At the start and every ``every_episodes`` training episodes: evaluate on the validation paths, log
-    eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, keep the best model; SB3's
-    ``StopTrainingOnNoModelImprovement`` stops training after ``patience`` evaluations without a
-    better success rate (it reads ``best_mean_reward``, here the best validation success)."""
+    eval/success_rate, eval/mean_energy_mJ, eval/mean_steps, eval/mean_return, keep the best model by
+    ``select`` (SELECT_KEYS); SB3's ``StopTrainingOnNoModelImprovement`` stops training after
+    ``patience`` evaluations without a better score (it reads ``best_mean_reward``, here the best
+    validation score)."""
 
     def __init__(self, eval_env: CadenceNavEnv, out: Path, every_episodes: int, n_paths: int | None = None,
-                 patience: int = 10, verbose: int = 0):
+                 patience: int = 10, verbose: int = 0, select: str = "success"):
         # SB3's stopper allows max_no_improvement_evals evaluations without improvement, then stops
         self.stopper = StopTrainingOnNoModelImprovement(max_no_improvement_evals=patience - 1)
         super().__init__(self.stopper, verbose)
         self.eval_env, self.out = eval_env, Path(out)
         self.every, self.n_paths, self.patience = every_episodes, n_paths, patience
+        self.key = SELECT_KEYS[select]
         self.episodes = 0
-        self.best = -1.0
+        self.best = -float("inf")
         self.bad = 0
         self.history: list[dict] = []
         self.best_mean_reward = -float("inf")
@@ -81,10 +87,10 @@ class ValidationCallback(EventCallback):
         summary, _ = evaluate_policy(self.model, self.eval_env, "val", self.n_paths)
         summary.update(timesteps=self.num_timesteps, episodes=self.episodes)
         self.history.append(summary)
-        for k in ("success_rate", "mean_energy_mJ", "mean_steps"):
+        for k in ("success_rate", "mean_energy_mJ", "mean_steps", "mean_return"):
             self.logger.record(f"eval/{k}", summary[k])
-        if summary["success_rate"] > self.best:
-            self.best, self.bad = summary["success_rate"], 0
+        if summary[self.key] > self.best:
+            self.best, self.bad = summary[self.key], 0
             self.model.save(self.out / "best_model.zip")
         else:
             self.bad += 1

@@ -6,6 +6,11 @@ online network and evaluates it with the target network: Q_target(s', argmax_a Q
 Only the target computation differs, so ``train`` is SB3's with that one line changed. It samples
 its batch and adds an auxiliary loss through two hooks (``_sample``, ``_auxiliary_loss``), which
 is how :class:`cadence_bullet.nav.dqfd.DQfD` adds its demonstrations on top.
+
+:class:`FactorisedQPolicy` is SB3's ``MultiInputPolicy`` with a factorised Q head (``dqn.q_head``):
+the value of a (motion, width) pair is a state value plus a motion advantage plus a width
+advantage, so that every transition teaches the width's value whatever the motion, and a loss on
+the motions alone (the warm start's) leaves the widths untouched.
 """
 
 from __future__ import annotations
@@ -15,7 +20,8 @@ import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import DQN
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
+from stable_baselines3.dqn.policies import MultiInputPolicy, QNetwork
 
 
 class DepthStackExtractor(BaseFeaturesExtractor):
@@ -59,6 +65,76 @@ class DepthStackExtractor(BaseFeaturesExtractor):
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
         return th.cat([self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()], dim=1)
+
+
+class FactorisedQHead(th.nn.Module):
+    """Q(s, m, w) = V(s) + A_m(s) - mean_m A_m(s) + A_w(s) - mean_w A_w(s), laid out as the env's
+    joint action index a = m + n_motions * w: (batch, features) -> (batch, n_motions * n_widths).
+
+    The hidden layers (``net_arch``) are shared; three linear outputs give V, the n_motions motion
+    advantages and the n_widths width advantages (a dueling head, Wang et al. 2016, with the
+    action split into its two parts as in action branching, Tavakoli et al. 2018). The width
+    output starts at zero, so every width ties until TD updates (rewards that price the width's
+    energy, next observations that show its depth) tell them apart. With one width it is a
+    dueling head over the motions.
+    """
+
+    def __init__(self, features_dim: int, net_arch: list[int], n_motions: int, n_widths: int,
+                 activation_fn: type[th.nn.Module] = th.nn.ReLU):
+        super().__init__()
+        self.n_motions, self.n_widths = n_motions, n_widths
+        self.trunk = th.nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        hidden = net_arch[-1] if net_arch else features_dim
+        self.value = th.nn.Linear(hidden, 1)
+        self.motion = th.nn.Linear(hidden, n_motions)
+        self.width = th.nn.Linear(hidden, n_widths)
+        th.nn.init.zeros_(self.width.weight)
+        th.nn.init.zeros_(self.width.bias)
+
+    def motion_values(self, features: th.Tensor) -> th.Tensor:
+        """(batch, n_motions) V + centred motion advantages: the joint Q-values without the width's
+        part (a constant over the motions), what a loss on the motions alone compares."""
+        h = self.trunk(features)
+        a = self.motion(h)
+        return self.value(h) + a - a.mean(1, keepdim=True)
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        h = self.trunk(features)
+        a, b = self.motion(h), self.width(h)
+        q = (self.value(h) + a - a.mean(1, keepdim=True))[:, None, :] + (b - b.mean(1, keepdim=True))[:, :, None]
+        return q.reshape(len(features), self.n_widths * self.n_motions)
+
+
+class FactorisedQPolicy(MultiInputPolicy):
+    """SB3's MultiInputPolicy whose Q-networks end in a :class:`FactorisedQHead`; ``n_widths``: the
+    widths the action space holds (its size is n_motions x n_widths), 1 outside adaptive mode."""
+
+    def __init__(self, *args, n_widths: int = 1, **kwargs):
+        self.n_widths = n_widths
+        super().__init__(*args, **kwargs)
+
+    def make_q_net(self) -> QNetwork:
+        net = super().make_q_net()
+        n = int(self.action_space.n)
+        if n % self.n_widths:
+            raise ValueError(f"{n} actions are not n_motions x {self.n_widths} widths")
+        net.q_net = FactorisedQHead(net.features_dim, list(self.net_arch), n // self.n_widths, self.n_widths,
+                                    self.activation_fn).to(self.device)
+        return net
+
+    def _get_constructor_parameters(self) -> dict:
+        return {**super()._get_constructor_parameters(), "n_widths": self.n_widths}
+
+
+def supervised_logits(q_net: QNetwork, obs: dict[str, th.Tensor], expert: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+    """What a supervised loss on expert sets compares: the (batch, n_actions) Q-values and the
+    (batch, n_actions) bool expert mask, or, for a factorised head, the (batch, n_motions) motion
+    values and the motions expert at some width, so that the width output gets no gradient."""
+    head = q_net.q_net
+    if not isinstance(head, FactorisedQHead):
+        return q_net(obs), expert
+    motions = expert.reshape(len(expert), head.n_widths, head.n_motions).any(1)
+    return head.motion_values(q_net.extract_features(obs, q_net.features_extractor)), motions
 
 
 class DoubleDQN(DQN):

@@ -364,7 +364,7 @@ def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch:
 
     Yields, while ``env.episode`` is that path's:
         ("start", i, obs, info) after the reset; ("act", i, obs, None) before each action;
-        ("step", i, obs, info, action, done) after each step.
+        ("step", i, obs, info, action, done, reward) after each step.
     """
     pending, active = list(indices), []
     while pending or active:
@@ -381,9 +381,9 @@ def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch:
         still = []
         for (i, episode, _), action in zip(active, np.asarray(actions).reshape(-1), strict=True):
             env.episode = episode
-            obs, _, terminated, truncated, info = env.step(int(action))
+            obs, reward, terminated, truncated, info = env.step(int(action))
             done = bool(terminated or truncated)
-            yield "step", i, obs, info, int(action), done
+            yield "step", i, obs, info, int(action), done, reward
             if not done:
                 still.append((i, episode, obs))
         active = still

@@ -19,11 +19,13 @@ def _new_record(env: CadenceNavEnv, paths, i: int, obs: dict, info: dict) -> dic
     return {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
             "target": env.cell_centre(*(int(v) for v in paths.target[i])),
             "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
-            "energy_mJ": info["energy_mJ"], "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"])}
+            "energy_mJ": info["energy_mJ"], "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"]),
+            "return": 0.0}
 
 
-def _add_step(rec: dict, action: int, obs: dict, info: dict) -> None:
+def _add_step(rec: dict, action: int, obs: dict, info: dict, reward: float) -> None:
     rec["actions"].append(int(action))
+    rec["return"] += reward
     rec["rhos"].append(info["rho"])
     rec["trajectory"].append(info["position"])
     rec["fifo_depth_m"].append(fifo_depth(obs))
@@ -60,8 +62,10 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
     other policies (the baselines) and noisy sensors fly one path at a time.
 
     Returns:
-        summary (success rate, per level, mean energy / steps / acquisitions / latency) and one
-        record per path (success, steps, energy, the rho and action sequences, the trajectory
+        summary (success rate, per level, mean energy / steps / return / acquisitions / latency)
+        and one record per path (success, steps, energy, the return (undiscounted sum of the env's
+        rewards: success, path length and energy in the units the RL optimises), the rho and
+        action sequences, the trajectory
         (x, y) m and the FIFO's mean depth at every observation, the target (x, y) m).
     """
     paths = env.paths[split]
@@ -76,8 +80,8 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
         if event == "start":
             records[i] = _new_record(env, paths, i, obs, info)
         elif event == "step":
-            action, done = step
-            _add_step(records[i], action, obs, info)
+            action, done, reward = step
+            _add_step(records[i], action, obs, info, reward)
             if done:
                 _finish(records[i], info)
     records = [records[i] for i in chosen]
@@ -87,6 +91,7 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
                                      for lv in levels},
                "mean_energy_mJ": float(np.mean([r["energy_mJ"] for r in records])),
                "mean_steps": float(np.mean([r["steps"] for r in records])),
+               "mean_return": float(np.mean([r["return"] for r in records])),
                "mean_acquisitions": float(np.mean([r["acquisitions"] for r in records])),
                "mean_latency_ms": float(np.mean([r["latency_ms"] for r in records]))}
     failures = [r for r in records if not r["success"]]

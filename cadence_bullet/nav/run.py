@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 
 from cadence_bullet.config import Preset, preset_from_dict
-from cadence_bullet.errors import ConfigError, DatasetError
+from cadence_bullet.errors import CadenceError, ConfigError, DatasetError
 
 SCHEMA_VERSION = 2
 
@@ -67,12 +67,18 @@ def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0):
                          seed=seed, model=model, backend=backend)
 
 
+CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last": "checkpoint.zip"}
+"""The saved models of a run folder: the best on validation, the warm start before RL, the last."""
+
+
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
-                 fallback: Preset | None = None) -> dict:
-    """Evaluate a run's best model (its last checkpoint if none) on ``split`` in the run's own env;
-    writes ``eval_SPLIT.json`` (``eval_SPLIT_live.json``) and returns the summary. Flown live, the
-    same paths are also flown on the cache: ``same_actions_as_cache`` is the share of paths whose
-    action sequence is identical (a policy should not tell the two apart)."""
+                 fallback: Preset | None = None, checkpoint: str = "best") -> dict:
+    """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
+    where there is none) on ``split`` in the run's own env; writes ``eval_SPLIT.json``
+    (``eval_SPLIT_live.json``; ``eval_SPLIT_warm_start.json`` for another checkpoint) and returns
+    the summary. Flown live, the same paths are also flown on the cache: ``same_actions_as_cache``
+    is the share of paths whose action sequence is identical (a policy should not tell the two
+    apart)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -82,8 +88,12 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     run = Path(run_dir)
     cfg, record = load_run(run, fallback)
     env = run_env(record, cfg, backend=backend)
-    model = load_model(run / ("best_model.zip" if (run / "best_model.zip").is_file() else "checkpoint.zip"),
-                       record["model_class"])
+    name = CHECKPOINTS[checkpoint]
+    if checkpoint == "best" and not (run / name).is_file():
+        name = CHECKPOINTS["last"]
+    if not (run / name).is_file():
+        raise CadenceError(f"{run}: no {name} (the {checkpoint} model) in this run folder")
+    model = load_model(run / name, record["model_class"])
     summary, records = evaluate_policy(model, env, split, n_paths)
     summary["backend"] = backend
     if backend == "live":
@@ -92,6 +102,6 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
         summary["same_actions_as_cache"] = float(np.mean(same))
         summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
         env.backend.close()
-    suffix = "" if backend == "cache" else f"_{backend}"
+    suffix = ("" if backend == "cache" else f"_{backend}") + ("" if checkpoint == "best" else f"_{checkpoint}")
     atomic_write_json(run / f"eval_{split}{suffix}.json", {"summary": summary, "paths": records})
     return summary

@@ -13,7 +13,8 @@ Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``
 resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
 ``pretrained.zip`` (the warm start: a kill before the first checkpoint resumes from it);
 ``best_model.zip`` (best validation success, the warm start included); ``validation.json``;
-``test.json`` (the best model on the test paths); ``timing.json`` (wall seconds: pre-training and
+``test.json`` (the best model on the test paths; its summary's ``warm_start`` is the warm start's
+on the same paths); ``timing.json`` (wall seconds: pre-training and
 its phases, RL summed over resumes, test; the peak resident memory, GB); ``tb/`` (rollout/,
 train/, eval/, curriculum/).
 
@@ -97,7 +98,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
                                  success_threshold=c.level_up_success or None, success_window=c.level_up_window,
                                  seed=seed)
     v = cfg.validation
-    validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience)
+    validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience, select=v.select)
     if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
         resume_rl = (out / "checkpoint.zip").is_file()
         model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], vec)
@@ -139,8 +140,12 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
     timing["test_s"] = round(time.perf_counter() - started, 1)
+    if (out / "pretrained.zip").is_file():  # what RL bought over its warm start, on the same paths
+        warm = load_model(out / "pretrained.zip", config["model_class"], vec)
+        test_summary["warm_start"] = {k: v for k, v in evaluate_policy(warm, eval_env, "test")[0].items()
+                                      if k != "success_per_level"}
     timing["peak_rss_gb"] = max(timing.get("peak_rss_gb", 0.0), peak_rss_gb())  # over every resume
     atomic_write_json(out / "timing.json", timing)
     atomic_write_json(out / "test.json", {"summary": test_summary, "paths": records})
     return {"timesteps": model.num_timesteps, "validations": len(validation.history),
-            "best_val_success": validation.best, "test": test_summary}
+            "best_val_score": validation.best, "selected_by": cfg.validation.select, "test": test_summary}

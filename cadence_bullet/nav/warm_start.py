@@ -6,7 +6,8 @@ planner, and DQfD's pre-training phase; the demonstrations then stay as DQfD's p
 Every optimal motion of a state counts as expert (from a backward search of the target's goal
 disk), not only the one A* happened to take. In adaptive mode the width of each demonstration
 step is drawn at random and every width counts as expert: the motion is taught, the width is
-left for the RL to learn from the energy term.
+left for the RL to learn from the energy term (with a factorised Q head, ``dqn.q_head``, the
+classifier's loss does not reach the width output at all).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 import torch as th
 
 from cadence_bullet.data.planning import by_target
+from cadence_bullet.nav.dqn import supervised_logits
 from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 
 
@@ -145,7 +147,8 @@ def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[
     """Cross-entropy on the expert sets (``obs`` dict of (N, ...) arrays, ``expert`` (N, n_actions)
     bool; or lists of such parts, used as one data set in that order) with the policy's optimizer,
     at ``learning_rate`` if given (the RL's is restored after); copies the result into the target
-    network. Returns the final epoch's accuracy (the greedy action is expert)."""
+    network. A factorised Q head (``dqn.q_head``) is trained on its motion values alone, the widths
+    left to the RL. Returns the final epoch's accuracy (the greedy action, or motion, is expert)."""
     expert_parts = expert if isinstance(expert, list) else [expert]
     parts = [{**o, "expert": e} for o, e in zip(obs if isinstance(obs, list) else [obs], expert_parts, strict=True)]
     offsets = np.cumsum([0] + [len(e) for e in expert_parts])[:-1]
@@ -163,7 +166,7 @@ def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[
                 rows = _rows(parts, offsets, b)
                 mask = th.as_tensor(rows.pop("expert"), device=model.device)
                 o, _ = policy.obs_to_tensor(rows)
-                q = model.q_net(o)
+                q, mask = supervised_logits(model.q_net, o, mask)
                 loss = expert_cross_entropy(q, mask)
                 policy.optimizer.zero_grad()
                 loss.backward()

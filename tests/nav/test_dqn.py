@@ -303,10 +303,13 @@ def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tm
     assert loaded.demonstrations is None and loaded.demo_fraction == 0.5  # the set is not in the zip
 
 
-def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(nav_data, tmp_path, monkeypatch):
-    """The starting point is validated first; a better later score replaces best_model.zip, and
-    ``patience`` validations without improvement stop training."""
-    from cadence_bullet.nav.callbacks import ValidationCallback
+@pytest.mark.parametrize("select", ["success", "return"])
+def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(nav_data, tmp_path, monkeypatch,
+                                                                                 select):
+    """The starting point is validated first; a better later score (``validation.select``: the
+    success rate or the mean return, the other one moving against it here) replaces
+    best_model.zip, and ``patience`` validations without improvement stop training."""
+    from cadence_bullet.nav.callbacks import SELECT_KEYS, ValidationCallback
 
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
@@ -323,22 +326,25 @@ def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(
         def get_env(self):
             return None
 
+    key = SELECT_KEYS[select]
+    other = ({"success_rate", "mean_return"} - {key}).pop()
+
     def fake_evaluate(m, e, split, n):
         m.score = next(scores)
-        return {"success_rate": m.score, "mean_energy_mJ": 0.0, "mean_steps": 1.0}, []
+        return {key: m.score, other: -m.score, "mean_energy_mJ": 0.0, "mean_steps": 1.0}, []
 
     monkeypatch.setattr("cadence_bullet.nav.callbacks.evaluate_policy", fake_evaluate)
-    val = ValidationCallback(env, tmp_path, every_episodes=2, patience=2)
+    val = ValidationCallback(env, tmp_path, every_episodes=2, patience=2, select=select)
     val.init_callback(Policy())
     val.locals = {"dones": [True]}
     val._on_training_start()  # the start: 0.5
     go = [val._on_step() for _ in range(8)]  # episodes 1..8: validations at 2, 4, 6, 8
-    assert [h["success_rate"] for h in val.history] == [0.5, 0.2, 0.7, 0.6, 0.6]
+    assert [h[key] for h in val.history] == [0.5, 0.2, 0.7, 0.6, 0.6]
     assert saved == [0.5, 0.7] and val.best == 0.7
     assert go == [True] * 7 + [False]  # two validations without improvement after 0.7
     # resumed after the fourth validation (best 0.7, one without improvement): the next one stops
     scores = iter([0.65])
-    again = ValidationCallback(env, tmp_path, every_episodes=2, patience=2)
+    again = ValidationCallback(env, tmp_path, every_episodes=2, patience=2, select=select)
     again.init_callback(Policy())
     again.restore(6, 0.7, 1, val.history[:4])
     again.locals = {"dones": [True, True]}
@@ -365,8 +371,12 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert main(["evaluate", "--run", str(run), "--split", "test"]) == 0
     own = json.loads((run / "test.json").read_text())
     again = json.loads((run / "eval_test.json").read_text())
+    warm = own["summary"].pop("warm_start")  # the warm start's own test score, beside the best model's
     assert again["summary"] == {**own["summary"], "backend": "cache"}
     assert again["paths"] == own["paths"] and {r for p in own["paths"] for r in p["rhos"]} <= {1.0, 0.25, 0.0}
+    assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 0
+    before_rl = json.loads((run / "eval_test_warm_start.json").read_text())["summary"]
+    assert {k: v for k, v in before_rl.items() if k not in ("backend", "success_per_level")} == warm
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
@@ -497,3 +507,70 @@ def test_checkpoints_fall_every_n_transitions_whatever_the_env_count(tmp_path, m
         cb.model.num_timesteps = t
         cb.on_step()
     assert saved == [12, 21, 30]
+
+
+def test_factorised_head_sums_value_motion_and_width_in_the_env_action_order(nav_data, tmp_path):
+    """Q[m + n_motions w] = V + A_m - mean A + B_w - mean B; the width output starts at zero (every
+    width ties); it saves and loads with its class and width count."""
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.dqn import FactorisedQHead
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = make_model(env, apply_overrides(cfg, {"dqn": {"q_head": "factorised"}}))
+    head = model.q_net.q_net
+    assert isinstance(head, FactorisedQHead) and isinstance(model.q_net_target.q_net, FactorisedQHead)
+    assert (head.n_motions, head.n_widths) == (env.n_motion, len(env.rhos))
+    obs, _ = env.reset(seed=1)
+    o = {k: th.as_tensor(v[None]) for k, v in obs.items()}
+    with th.no_grad():
+        q = model.q_net(o)
+        assert q.shape == (1, env.action_space.n)
+        grid = q.reshape(len(env.rhos), env.n_motion)
+        assert th.equal(grid, grid[:1].expand_as(grid))  # zero width output: every width ties
+        th.nn.init.normal_(head.width.weight)
+        th.nn.init.normal_(head.width.bias)
+        features = model.q_net.extract_features(o, model.q_net.features_extractor)
+        h = head.trunk(features)
+        a, b = head.motion(h), head.width(h)
+        expect = [head.value(h)[0, 0] + a[0, m] - a.mean() + b[0, w] - b.mean()
+                  for w in range(len(env.rhos)) for m in range(env.n_motion)]
+        # float32 sums taken in another order: a few ulps of values of order 1
+        assert th.allclose(model.q_net(o)[0], th.stack(expect), atol=1e-5)
+    model.save(tmp_path / "m.zip")
+    loaded = DQfD.load(tmp_path / "m.zip", env=env)
+    with th.no_grad():
+        assert isinstance(loaded.q_net.q_net, FactorisedQHead) and th.equal(loaded.q_net(o), model.q_net(o))
+    static = make_model(CadenceNavEnv(cache, paths, cfg, mode="static"),
+                        apply_overrides(cfg, {"dqn": {"q_head": "factorised"}}))
+    assert static.q_net.q_net.n_widths == 1  # one width: a dueling head over the motions
+
+
+def test_the_warm_start_of_a_factorised_head_teaches_motions_and_leaves_the_widths(nav_data):
+    """The classifier and DQfD's large-margin loss see only which motion is expert: the width
+    output gets no gradient from them, and TD on rewards that price each width does move it."""
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.dqfd import large_margin_loss
+    from cadence_bullet.nav.warm_start import collect_demonstrations, pretrain_q_network
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = make_model(env, apply_overrides(cfg, {"dqn": {"q_head": "factorised"}}))
+    demos = collect_demonstrations(env, 40)
+    head = model.q_net.q_net
+    th.nn.init.normal_(head.width.weight, std=0.1)  # a width output that is not all ties
+    before = {k: v.clone() for k, v in head.state_dict().items()}
+    accuracy = pretrain_q_network(model, demos.obs, demos.expert, epochs=3, batch_size=32, learning_rate=3e-3)
+    after = head.state_dict()
+    assert all(th.equal(after[k], before[k]) for k in ("width.weight", "width.bias"))
+    assert not th.equal(after["motion.weight"], before["motion.weight"]) and accuracy > 0
+    o = {k: th.as_tensor(v[:32]) for k, v in demos.obs.items()}
+    model.policy.optimizer.zero_grad()
+    large_margin_loss(model.q_net(o), th.as_tensor(demos.expert[:32]), 0.8).backward()
+    assert head.width.weight.grad is not None and not head.width.weight.grad.any()
+    assert head.motion.weight.grad.abs().sum() > 0
+    model.set_demonstrations(demos)
+    model.pretrain_on_demonstrations(20, learning_rate=1e-3)  # TD on the demonstrations' random widths
+    assert not th.equal(head.state_dict()["width.weight"], before["width.weight"])
