@@ -316,8 +316,8 @@ class NavConfig:
     distance_scale_per_m: float = 0.01
     """Weight of the distance to the target in the step reward, per metre (paper: 1)."""
     energy_scale_per_mj: float = 0.004
-    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1). With the
-    quick profile rho 1 then costs 0.79 reward a step against the step penalty's 1; at 0.001 the
+    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1). At alpha 64
+    under the Jetson profile rho 1 (196 mJ) then costs 0.79 reward a step against the step penalty's 1; at 0.001 the
     widths' price differences (0.04 a step between rho 1/2 and 1/8) were below what TD resolved."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""

@@ -62,11 +62,12 @@ def peak_rss_gb() -> float:
 
 
 def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: ValidationCallback) -> None:
-    """Model, replay buffer and state, each written to a temp name and renamed (a kill mid-save
-    leaves the previous checkpoint)."""
+    """Model, replay buffer and state, each written to a temp name, then all renamed: a kill or a
+    full disk mid-save leaves the previous checkpoint whole (before, a failed buffer write left a
+    new model beside the old buffer and state)."""
     model.save(out / "checkpoint.tmp.zip")
-    (out / "checkpoint.tmp.zip").replace(out / "checkpoint.zip")
     model.save_replay_buffer(out / "replay_buffer.tmp.pkl")
+    (out / "checkpoint.tmp.zip").replace(out / "checkpoint.zip")
     (out / "replay_buffer.tmp.pkl").replace(out / "replay_buffer.pkl")
     atomic_write_json(out / "state.json", {"timesteps": model.num_timesteps, "curriculum": schedule.state_dict(),
                                            "validation": {"episodes": validation.episodes, "best": validation.best,

@@ -1,3 +1,5 @@
+import json
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -507,6 +509,34 @@ def test_checkpoints_fall_every_n_transitions_whatever_the_env_count(tmp_path, m
         cb.model.num_timesteps = t
         cb.on_step()
     assert saved == [12, 21, 30]
+
+
+def test_a_checkpoint_that_fails_mid_save_leaves_the_previous_one_whole(tmp_path):
+    """A full disk while the replay buffer is written (it happened: 1.4 GB a quick buffer) must not
+    leave a new model beside the old buffer and state."""
+    from cadence_bullet.nav import train
+
+    class Model:
+        num_timesteps = 100
+
+        def save(self, path):
+            Path(path).write_text(f"model {self.num_timesteps}")
+
+        def save_replay_buffer(self, path):
+            if self.num_timesteps > 100:
+                raise OSError(28, "No space left on device")
+            Path(path).write_text(f"buffer {self.num_timesteps}")
+
+    schedule = SimpleNamespace(state_dict=lambda: {})
+    validation = SimpleNamespace(episodes=0, best=0.0, bad=0, history=[])
+    model = Model()
+    train.save_checkpoint(tmp_path, model, schedule, validation)
+    model.num_timesteps = 200
+    with pytest.raises(OSError):
+        train.save_checkpoint(tmp_path, model, schedule, validation)
+    assert (tmp_path / "checkpoint.zip").read_text() == "model 100"
+    assert (tmp_path / "replay_buffer.pkl").read_text() == "buffer 100"
+    assert json.loads((tmp_path / "state.json").read_text())["timesteps"] == 100
 
 
 def test_factorised_head_sums_value_motion_and_width_in_the_env_action_order(nav_data, tmp_path):
