@@ -75,7 +75,7 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
                  fallback: Preset | None = None, checkpoint: str = "best") -> dict:
     """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
     where there is none) on ``split`` in the run's own env; writes ``eval_SPLIT.json``
-    (``eval_SPLIT_live.json``; ``eval_SPLIT_warm_start.json`` for another checkpoint) and returns
+    (``eval_SPLIT_live.json``; ``eval_SPLIT_CHECKPOINT.json`` for another checkpoint) and returns
     the summary. Flown live, the same paths are also flown on the cache: ``same_actions_as_cache``
     is the share of paths whose action sequence is identical (a policy should not tell the two
     apart)."""
