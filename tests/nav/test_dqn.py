@@ -379,6 +379,11 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 0
     before_rl = json.loads((run / "eval_test_warm_start.json").read_text())["summary"]
     assert {k: v for k, v in before_rl.items() if k not in ("backend", "success_per_level")} == warm
+    (run / "pretrained.zip").rename(tmp_path / "kept.zip")  # a run without a warm start: one line, exit 2
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 2
+    assert "no pretrained.zip (the warm_start model)" in capsys.readouterr().err
+    (tmp_path / "kept.zip").rename(run / "pretrained.zip")
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
