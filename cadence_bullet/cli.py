@@ -127,8 +127,8 @@ def cmd_paths(args: argparse.Namespace) -> int:
     from cadence_bullet.data.paths import make_paths
 
     cfg, seed = _config(args)
-    out = args.out or folders.paths(args.world)
-    m = make_paths(args.world, out, cfg, seed)
+    out = args.out or folders.paths(args.world, whole=args.whole_world)
+    m = make_paths(args.world, out, cfg, seed, region="whole" if args.whole_world else "quadrants")
     for split, info in m["splits"].items():
         short = f"; levels short of their share: {info['levels_short']}" if info["levels_short"] else ""
         print(f"{out}/{info['file']}: {info['count']} {split} paths, per level {info['per_level']}{short}")
@@ -251,9 +251,21 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
     return 0
 
 
-def _nav_inputs(args: argparse.Namespace) -> tuple[Path, Path]:
-    world = Path(args.world)
-    return (args.cache or folders.cache(world)), (args.paths or folders.paths(world))
+def _nav_inputs(args: argparse.Namespace) -> tuple[Path | list[Path], Path | list[Path]]:
+    """The cache and path set of ``--world`` (``--cache`` / ``--paths`` where given), or lists of
+    them for several worlds (each world's own caches/WORLD and WORLD/paths), every one checked."""
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.nav.run import check_world_inputs
+
+    worlds = [Path(w) for w in args.world]
+    if len(worlds) > 1 and (args.cache is not None or args.paths is not None):
+        raise ConfigError("--cache and --paths name one world's inputs; several worlds use caches/WORLD and "
+                          "WORLD/paths")
+    if len(worlds) == 1 and args.cache is not None:  # a cache elsewhere: the env checks it
+        return args.cache, (args.paths or folders.paths(worlds[0]))
+    caches, paths = check_world_inputs(worlds, args.mode == "ground_truth", _predictions_name(args.predictions),
+                                       [args.paths] if args.paths is not None else None)
+    return (caches[0], paths[0]) if len(worlds) == 1 else (caches, paths)
 
 
 def _predictions_name(choice: str | None) -> str | None:
@@ -331,7 +343,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     from cadence_bullet.nav.run import evaluate_run
 
-    summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint)
+    if args.paths is not None and args.world is None:
+        from cadence_bullet.errors import ConfigError
+
+        raise ConfigError("--paths needs --world (a run's own paths come from its config.json)")
+    summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
+                           world=args.world, paths=args.paths)
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -381,7 +398,11 @@ def build_parser() -> argparse.ArgumentParser:
     paths = sub.add_parser("paths", help="sample A* episode sets by difficulty level")
     _add_config_args(paths)
     paths.add_argument("--world", type=Path, required=True, help="world folder")
-    paths.add_argument("--out", type=Path, default=None, help="output folder (default WORLD/paths)")
+    paths.add_argument("--out", type=Path, default=None,
+                       help="output folder (default WORLD/paths, WORLD/paths-whole with --whole-world)")
+    paths.add_argument("--whole-world", action="store_true",
+                       help="every split over the whole map (for testing on a world never trained on), not the "
+                            "training quadrants and the hold-out quadrant")
     paths.set_defaults(func=cmd_paths)
 
     mde = sub.add_parser("mde", help="the slimmable depth network")
@@ -437,7 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
     _add_config_args(tr)
-    tr.add_argument("--world", type=Path, default=None, help="world folder (its cache and paths are found)")
+    tr.add_argument("--world", type=Path, nargs="+", default=None,
+                    help="world folder (its cache and paths are found), or several of one preset: episodes "
+                         "from every world's training quadrants, validation and test on every hold-out quadrant")
     tr.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
     tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
     tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
@@ -469,6 +492,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--n-paths", type=_count, default=None, help="evaluate an even spread of this many paths")
     ev2.add_argument("--checkpoint", choices=("best", "warm_start", "last"), default="best",
                      help="which saved model: the best on validation (default), the warm start before RL, the last")
+    ev2.add_argument("--world", type=Path, default=None,
+                     help="fly another world of the run's preset (its cache and --paths) instead of the run's own")
+    ev2.add_argument("--paths", type=Path, default=None,
+                     help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
+                          "over the whole map)")
     ev2.set_defaults(func=cmd_evaluate)
     return parser
 

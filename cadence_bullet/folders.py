@@ -3,6 +3,7 @@ the CLI, the benchmarks and the Makefile take them from.
 
     worlds/PRESET-SEED            generate_world         datasets/WORLD     collect_rgbd
     caches/WORLD                  build_cache            WORLD/paths        make_paths
+                                                         WORLD/paths-whole  make_paths --whole-world
     runs/WORLD/...                training runs          runs/mde-experiments-PRESET
 
 ``python -m cadence_bullet.folders world quick 7`` prints one (for the Makefile).
@@ -26,8 +27,9 @@ def cache(world_dir: str | Path) -> Path:
     return Path("caches") / Path(world_dir).name
 
 
-def paths(world_dir: str | Path) -> Path:
-    return Path(world_dir) / "paths"
+def paths(world_dir: str | Path, whole: bool = False) -> Path:
+    """The episode sets; ``whole``: those sampled over the whole map (``make_paths --whole-world``)."""
+    return Path(world_dir) / ("paths-whole" if whole else "paths")
 
 
 def runs(world_dir: str | Path) -> Path:

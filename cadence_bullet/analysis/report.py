@@ -133,7 +133,10 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
 
     adaptive = [r for r in runs if r["mode"] == "adaptive"]
     if adaptive:
-        st = _rho_stats(adaptive[0]["paths"])
+        # the map is one world's: a run of several worlds draws that world's paths on it
+        name = world_dir.name if world_dir is not None else None
+        on_map = [p for p in adaptive[0]["paths"] if p.get("world", name) == name]
+        st = _rho_stats(on_map)
         fig, ax = plt.subplots(figsize=(5, 4.4))
         if world_dir is not None and (world_dir / "occupancy.npz").is_file():
             from cadence_bullet.world.spec import load_grids
@@ -150,6 +153,7 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
         fig.tight_layout()
         figs["rho_map.png"] = png_bytes(fig)
 
+        st = _rho_stats(adaptive[0]["paths"])
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
         for ax, key, xlabel in ((axes[0], "depth", "mean depth of the FIFO (m): low = cluttered"),
                                 (axes[1], "dist", "distance to the target (m)")):
@@ -200,7 +204,9 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
                     r["summary"]["mean_energy_mJ"] / largest["summary"]["mean_energy_mJ"])
     world_dir = None
     try:
-        world_dir = Path(json.loads((Path(runs[0]["config"]["cache"]) / "manifest.json").read_text())["world_dir"])
+        cache = runs[0]["config"]["cache"]  # a run of several worlds: the first world's map
+        cache = cache[0] if isinstance(cache, list) else cache
+        world_dir = Path(json.loads((Path(cache) / "manifest.json").read_text())["world_dir"])
     except (OSError, KeyError, ValueError):
         pass
     for name, data in _figures(runs, base, world_dir).items():

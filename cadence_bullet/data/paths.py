@@ -10,6 +10,9 @@ Folder layout (``make_paths``)::
 
 Train paths lie wholly in the three training quadrants, validation and test paths wholly in the
 hold-out (top-left) quadrant, and no (start, heading, target) is in both validation and test.
+With ``region="whole"`` every split is sampled over the whole map: the test set of a world a
+policy never trained on (its quadrants hold few long paths: quick-8's hold-out quadrant has none
+of 9 or more actions).
 Sampling aims at an equal share per level and says in the manifest where the map cannot fill one.
 """
 
@@ -24,7 +27,7 @@ import numpy as np
 
 from cadence_bullet.config import PathsConfig, Preset
 from cadence_bullet.data.planning import Planner
-from cadence_bullet.errors import DatasetError
+from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
 
 SPLITS = ("train", "val", "test")
@@ -157,11 +160,18 @@ def _sample_split(planner: Planner, region: np.ndarray, count: int, cfg: PathsCo
     return rows[:count], short
 
 
-def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int) -> dict:
+REGIONS = ("quadrants", "whole")
+
+
+def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int, region: str = "quadrants") -> dict:
     """Write the episode sets of ``world_dir`` to ``out``; returns the manifest.
 
-    Deterministic under ``seed``; a rerun with the same inputs over a complete folder does nothing.
+    ``region``: 'quadrants' (train in the training quadrants, val and test in the hold-out one) or
+    'whole' (every split over the whole map). Deterministic under ``seed``; a rerun with the same
+    inputs over a complete folder does nothing.
     """
+    if region not in REGIONS:
+        raise ConfigError(f"region {region!r} is not one of {', '.join(REGIONS)}")
     from cadence_bullet.sim.moves import world_motion
     from cadence_bullet.world.spec import load_grids
 
@@ -171,6 +181,8 @@ def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int) -
     request = {"world_json_sha256": sha256_file(world_dir / "world.json"), "seed": int(seed),
                "paths": dataclasses.asdict(cfg.paths), "move_magnitudes_m": list(cfg.drone.move_magnitudes_m),
                "moves": moves, "world": {"seed": world["seed"], "preset": world["preset"]}}
+    if region != "quadrants":  # only then: the requests of the path sets made before stay as they were
+        request["region"] = region
     manifest_path = out / "manifest.json"
     if manifest_path.is_file():
         import json
@@ -181,7 +193,10 @@ def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int) -
     holdout = grids["holdout"]
     planner = Planner(motion, wcfg.grid_res_m, cfg.paths.goal_radius_m)
     counts = {"train": cfg.paths.n_train, "val": cfg.paths.n_val, "test": cfg.paths.n_test}
-    regions = {"train": ~holdout, "val": holdout, "test": holdout}
+    if region == "whole":
+        regions = {split: np.ones_like(holdout) for split in SPLITS}
+    else:
+        regions = {"train": ~holdout, "val": holdout, "test": holdout}
     manifest = {"schema_version": SCHEMA_VERSION, "request": request, "world_dir": str(world_dir),
                 "level_edges": list(cfg.paths.level_edges), "n_levels": cfg.paths.n_levels,
                 "actions": [a.name for a in motion.actions], "splits": {}}

@@ -29,6 +29,11 @@ planner's actions to the goal (it leaves the optimal policy unchanged; validatio
 plain reward). Collisions are avoided by the
 motion model and never end an episode.
 
+Several worlds (``cache_dir`` and ``paths_dir`` lists of the same length, worlds of one preset):
+training episodes come from the training paths of every world (the curriculum's levels pool
+them), an episode flies in its own world (``Episode.world``), and a val / test path is an index
+into the split of the current world (``use_world``; ``reset(options={"world": k, ...})``).
+
 Backends (nav.backends): ``cache`` (the default: observations and the network's predictions
 looked up, no PyBullet, no network) and ``live`` (the ray-tested drone in PyBullet, the camera
 rendered and the network run at every step); the same episode and actions give the same
@@ -93,12 +98,38 @@ class Episode:
     """The avoidance stopped the last move short."""
     last_share: float = 1.0
     """The share of the last move's magnitude flown (1 for rotations and at the start)."""
+    world: int = 0
+    """Which of the env's worlds the episode flies in."""
+
+
+@dataclass
+class NavWorld:
+    """One world an env flies in: its backend, its path sets and the lookups made from them."""
+
+    backend: CacheBackend | LiveBackend
+    paths_dir: Path
+    paths_request: dict
+    paths: dict
+    """split -> PathSet."""
+    range_values: list | None
+    """[heading][ix][iy] -> the 3 range values of the vector (``nav.range_in_vec``), else None."""
+    planner: object = None
+    """The planner on this world's motion model, built on first use."""
+
+    @property
+    def name(self) -> str:
+        return self.backend.world_dir.name
+
+
+def _as_list(v) -> list:
+    return list(v) if isinstance(v, (list, tuple)) else [v]
 
 
 class CadenceNavEnv(gym.Env):
     """Args:
-        cache_dir: observation cache with the model's predictions (``cadence mde predict``).
-        paths_dir: episode sets (``make_paths``).
+        cache_dir: observation cache with the model's predictions (``cadence mde predict``), or a
+            list of them, one per world.
+        paths_dir: episode sets (``make_paths``), or a list of them, in the caches' order.
         cfg: the preset (nav, paths, drone, energy sections are read).
         mode: 'adaptive', 'static' or 'ground_truth'.
         static_rho: the width a static pipeline runs at (static mode).
@@ -106,7 +137,8 @@ class CadenceNavEnv(gym.Env):
         seed: seed of the curriculum sampler.
         model: which model's predictions to use (its 16-hex sha in the cache manifest); default the
             latest added.
-        backend: 'cache' or 'live', or a CacheBackend to share (it holds no episode state).
+        backend: 'cache' or 'live', or a CacheBackend (a list of them, one per world) to share (it
+            holds no episode state).
         world_dir, model_dir: the live backend's world and depth network; default the ones the
             cache was built from (cache_dir may then be None).
     """
@@ -122,13 +154,20 @@ class CadenceNavEnv(gym.Env):
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
         gt = mode == "ground_truth"
-        if isinstance(backend, CacheBackend):  # shared by envs stepped side by side (training_envs)
-            if backend.ground_truth != gt:
-                raise ConfigError(f"a shared backend of ground_truth={backend.ground_truth} for mode {mode!r}")
-            self.backend = backend
+        caches, paths_dirs = _as_list(cache_dir), _as_list(paths_dir)
+        if len(caches) != len(paths_dirs):
+            raise ConfigError(f"{len(caches)} caches for {len(paths_dirs)} path sets: give one of each per world")
+        if isinstance(backend, CacheBackend) or (isinstance(backend, list) and backend):
+            # shared by envs stepped side by side (training_envs)
+            backends = _as_list(backend)
+            if any(b.ground_truth != gt for b in backends):
+                raise ConfigError(f"a shared backend of ground_truth={not gt} for mode {mode!r}")
         elif backend == "cache":
-            self.backend = CacheBackend(cache_dir, cfg, gt, model)
+            backends = [CacheBackend(c, cfg, gt, model) for c in caches]
         elif backend == "live":
+            if len(paths_dirs) > 1:
+                raise ConfigError("the live backend flies one world: give one cache and one path set")
+            cache_dir = caches[0]
             if world_dir is None or (model_dir is None and not gt):  # the cache's world and model
                 manifest = Cache(cache_dir).manifest if cache_dir is not None else {}
                 world_dir = world_dir or manifest.get("world_dir")
@@ -136,24 +175,24 @@ class CadenceNavEnv(gym.Env):
                 model_dir = model_dir or manifest.get("predictions", {}).get(sha, {}).get("model")
             if world_dir is None:
                 raise ConfigError("the live backend needs world_dir (or a cache_dir that names its world)")
-            self.backend = LiveBackend(world_dir, cfg, gt, model_dir)
+            backends = [LiveBackend(world_dir, cfg, gt, model_dir)]
         else:
             raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
-        self.grid = self.backend.grid
-        self.res, self.size_m, self.n = self.grid.res_m, self.grid.size_m, self.grid.n
-        self.motion = self.backend.motion
+        if len(backends) != len(paths_dirs):
+            raise ConfigError(f"{len(backends)} backends for {len(paths_dirs)} path sets")
+        self.worlds = [self._load_world(b, p, backend) for b, p in zip(backends, paths_dirs, strict=True)]
+        first = self.worlds[0]
+        for w in self.worlds[1:]:
+            a, b = first.paths_request.get("world", {}), w.paths_request.get("world", {})
+            if a.get("preset") != b.get("preset") or w.backend.n != first.backend.n:
+                raise ConfigError(f"{first.backend.world_dir} (preset {a.get('preset', '?')}) and "
+                                  f"{w.backend.world_dir} (preset {b.get('preset', '?')}): the worlds of one "
+                                  "policy must be of one preset")
+            if w.backend.alpha != first.backend.alpha:
+                raise ConfigError(f"{w.backend.world_dir}: its cache's predictions are of alpha {w.backend.alpha}, "
+                                  f"{first.backend.world_dir}'s of alpha {first.backend.alpha}")
+        self.use_world(0)
         self.n_motion = len(self.motion.actions)
-        paths_manifest, self.paths = load_path_sets(paths_dir)
-        self.paths_dir = Path(paths_dir)
-        self.paths_request = req = paths_manifest["request"]
-        if req["world_json_sha256"] != self.backend.world_sha256:
-            w = req.get("world", {})
-            raise DatasetError(f"{paths_dir}: planned on another world (preset {w.get('preset', '?')}, seed "
-                               f"{w.get('seed', '?')}) than the {backend} backend's {self.backend.world_dir}; "
-                               "give a path set and a cache of the same world")
-        if req.get("moves") != self.backend.moves_key:
-            raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
-                               f"{req.get('moves')} vs {self.backend.moves_key}); rerun scripts/make_paths.py")
         self.alpha = self.backend.alpha
         if mode == "adaptive":
             self.rhos = tuple(float(r) for r in self.nav.rhos)
@@ -167,14 +206,55 @@ class CadenceNavEnv(gym.Env):
             "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32),
         })
         self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
-        self._range_values = self._range_table() if self.nav.range_in_vec else None
-        sizes = [len(np.flatnonzero(self.paths["train"].level == lv)) for lv in range(cfg.paths.n_levels)]
-        self.by_level = [np.flatnonzero(self.paths["train"].level == lv) for lv in range(cfg.paths.n_levels)]
-        self.sampler = CurriculumSampler(sizes, seed=seed, **(curriculum or {}))
+        # the curriculum's levels pool every world's training paths: a path's id is its index after
+        # the training paths of the worlds before its own (one world: the id is the index)
+        self._train_offsets = np.cumsum([0] + [len(w.paths["train"]) for w in self.worlds])[:-1]
+        self.by_level = [np.concatenate([off + np.flatnonzero(w.paths["train"].level == lv)
+                                         for off, w in zip(self._train_offsets, self.worlds, strict=True)])
+                         for lv in range(cfg.paths.n_levels)]
+        self.sampler = CurriculumSampler([len(b) for b in self.by_level], seed=seed, **(curriculum or {}))
         self.pose_sensor = PoseSensor.from_config(cfg.drone, seed)
         self._cursor = {"val": 0, "test": 0}
-        self.episode: Episode | None = None
-        self._planner = None
+        self._episode: Episode | None = None
+
+    def _load_world(self, backend, paths_dir, backend_name) -> NavWorld:
+        """One world's path sets, checked against its backend's world and motion."""
+        paths_manifest, paths = load_path_sets(paths_dir)
+        req = paths_manifest["request"]
+        if req["world_json_sha256"] != backend.world_sha256:
+            w = req.get("world", {})
+            raise DatasetError(f"{paths_dir}: planned on another world (preset {w.get('preset', '?')}, seed "
+                               f"{w.get('seed', '?')}) than the {backend_name} backend's {backend.world_dir}; "
+                               "give a path set and a cache of the same world")
+        if req.get("moves") != backend.moves_key:
+            raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
+                               f"{req.get('moves')} vs {backend.moves_key}); rerun scripts/make_paths.py")
+        ranges = self._range_table(backend.motion) if self.nav.range_in_vec else None
+        return NavWorld(backend, Path(paths_dir), req, paths, ranges)
+
+    def use_world(self, k: int) -> None:
+        """Make world ``k`` the current one: its backend, grid, motion and path sets."""
+        w = self.worlds[k]
+        self.world_index, self.world = k, w
+        self.backend, self.paths, self.paths_dir, self.paths_request = w.backend, w.paths, w.paths_dir, w.paths_request
+        self.grid, self.motion, self._range_values = w.backend.grid, w.backend.motion, w.range_values
+        self.res, self.size_m, self.n = self.grid.res_m, self.grid.size_m, self.grid.n
+
+    @property
+    def backends(self) -> list:
+        """Every world's backend, in order (to share with envs stepped side by side)."""
+        return [w.backend for w in self.worlds]
+
+    @property
+    def episode(self) -> Episode | None:
+        return self._episode
+
+    @episode.setter
+    def episode(self, e: Episode | None) -> None:
+        """Episodes flown side by side are swapped in (``fly_paths``); each brings its world."""
+        if e is not None and e.world != self.world_index:
+            self.use_world(e.world)
+        self._episode = e
 
     def _vec(self, e: Episode) -> np.ndarray:
         """(nav.vec_per_step,) float32 of the module docstring: the pose part from the GPS/IMU
@@ -187,12 +267,13 @@ class CadenceNavEnv(gym.Env):
             values += [_unit(float(e.last_stopped)), _unit(e.last_share)]
         return np.array(values, np.float32)
 
-    def _range_table(self) -> list:
+    @staticmethod
+    def _range_table(motion) -> list:
         """[heading][ix][iy] -> [forward, right, left]: the avoidance's free distance from each cell
-        over the longest move, mapped by ``_unit`` (nested lists: the per-step lookup is the
-        hot path)."""
-        longest = max(self._move_cells)
-        share = np.minimum(self.motion.run, longest) / longest  # (4, n, n)
+        of ``motion``'s world over the longest move, mapped by ``_unit`` (nested lists: the
+        per-step lookup is the hot path)."""
+        longest = max(int(s) for s in motion.steps)
+        share = np.minimum(motion.run, longest) / longest  # (4, n, n)
         per_heading = [np.stack([share[h], share[(h - 1) % 4], share[(h + 1) % 4]], axis=-1) for h in range(4)]
         return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()  # _unit, on arrays
 
@@ -225,9 +306,15 @@ class CadenceNavEnv(gym.Env):
             self.pose_sensor = PoseSensor.from_config(self.cfg.drone, seed)
         options = options or {}
         split = options.get("split", self.split)
+        if "world" in options:
+            self.use_world(int(options["world"]))
         if split == "train" and "index" not in options:
             level, j = self.sampler.sample()
-            index = int(self.by_level[level][j])
+            path_id = int(self.by_level[level][j])
+            k = int(np.searchsorted(self._train_offsets, path_id, side="right")) - 1
+            if k != self.world_index:
+                self.use_world(k)
+            index = path_id - int(self._train_offsets[k])
         else:
             index = int(options.get("index", self._cursor.get(split, 0)))
             if split in self._cursor:
@@ -241,7 +328,7 @@ class CadenceNavEnv(gym.Env):
         self.episode = Episode(ix, iy, h, tx, ty, 0, split, index, int(ps.level[index]),
                                math.ceil(k * int(ps.length[index])),
                                np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
-                               np.zeros(self.nav.vec_per_step * t, np.float32))
+                               np.zeros(self.nav.vec_per_step * t, np.float32), world=self.world_index)
         self._push(rho)
         return self._obs(), self._info(rho, *self.backend.cost(rho), False)
 
@@ -285,13 +372,13 @@ class CadenceNavEnv(gym.Env):
 
     @property
     def planner(self):
-        """The planner on this env's motion model (built on first use; it remembers recent
-        targets' cost-to-go)."""
+        """The planner on the current world's motion model (built on first use; it remembers
+        recent targets' cost-to-go)."""
         from cadence_bullet.data.planning import Planner
 
-        if self._planner is None:
-            self._planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
-        return self._planner
+        if self.world.planner is None:
+            self.world.planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
+        return self.world.planner
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
         """World (x, y) metres of a cell centre."""
@@ -401,6 +488,6 @@ def training_envs(cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mod
         if k == 0:
             return lambda: first
         return lambda: CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
-                                     seed=seed + 1000 * k, model=model, backend=first.backend)
+                                     seed=seed + 1000 * k, model=model, backend=first.backends)
 
     return DummyVecEnv([make(k) for k in range(cfg.dqn.n_envs)])

@@ -16,7 +16,8 @@ def fifo_depth(obs: dict) -> float | None:
 
 
 def _new_record(env: CadenceNavEnv, paths, i: int, obs: dict, info: dict) -> dict:
-    return {"path": i, "level": int(paths.level[i]), "astar_length": int(paths.length[i]), "actions": [],
+    return {"path": i, "world": env.world.name, "level": int(paths.level[i]), "astar_length": int(paths.length[i]),
+            "actions": [],
             "target": env.cell_centre(*(int(v) for v in paths.target[i])),
             "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
             "energy_mJ": info["energy_mJ"], "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"]),
@@ -66,25 +67,35 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
         and one record per path (success, steps, energy, the return (undiscounted sum of the env's
         rewards: success, path length and energy in the units the RL optimises), the rho and
         action sequences, the trajectory
-        (x, y) m and the FIFO's mean depth at every observation, the target (x, y) m).
+        (x, y) m and the FIFO's mean depth at every observation, the target (x, y) m, the world's
+        folder name). An env of several worlds flies each world's paths of the split in turn
+        (``n_paths`` shared out by their sizes) and adds ``success_per_world``.
     """
-    paths = env.paths[split]
-    n = len(paths) if n_paths is None else min(n_paths, len(paths))
-    # path sets are stored level by level: a subset is spread evenly so that it keeps every level
-    chosen = np.linspace(0, len(paths) - 1, n).round().astype(int) if n < len(paths) else np.arange(n)
-    chosen = [int(k) for k in chosen]
+    sizes = [len(w.paths[split]) for w in env.worlds]
+    total = sum(sizes)
+    n = total if n_paths is None else min(n_paths, total)
     # baselines read the env or draw from a generator, and a noisy sensor draws per step: one at a time
     side_by_side = batch if hasattr(model, "policy") and env.pose_sensor.noiseless else 1
-    records: dict[int, dict] = {}
-    for event, i, obs, info, *step in fly_paths(env, model, split, chosen, side_by_side):
-        if event == "start":
-            records[i] = _new_record(env, paths, i, obs, info)
-        elif event == "step":
-            action, done, reward = step
-            _add_step(records[i], action, obs, info, reward)
-            if done:
-                _finish(records[i], info)
-    records = [records[i] for i in chosen]
+    records = []
+    for world, size in enumerate(sizes):
+        env.use_world(world)
+        paths = env.paths[split]
+        # a subset is shared out over the worlds by their sizes; path sets are stored level by level,
+        # so each world's share is spread evenly over its paths to keep every level
+        m = size if n == total else int(round(n * sum(sizes[:world + 1]) / total)) - int(
+            round(n * sum(sizes[:world]) / total))
+        chosen = np.linspace(0, size - 1, m).round().astype(int) if m < size else np.arange(size)
+        chosen = [int(k) for k in chosen]
+        in_world: dict[int, dict] = {}
+        for event, i, obs, info, *step in fly_paths(env, model, split, chosen, side_by_side):
+            if event == "start":
+                in_world[i] = _new_record(env, paths, i, obs, info)
+            elif event == "step":
+                action, done, reward = step
+                _add_step(in_world[i], action, obs, info, reward)
+                if done:
+                    _finish(in_world[i], info)
+        records += [in_world[i] for i in chosen]
     levels = sorted({r["level"] for r in records})
     summary = {"split": split, "paths": n, "success_rate": float(np.mean([r["success"] for r in records])),
                "success_per_level": {lv: float(np.mean([r["success"] for r in records if r["level"] == lv]))
@@ -94,6 +105,9 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
                "mean_return": float(np.mean([r["return"] for r in records])),
                "mean_acquisitions": float(np.mean([r["acquisitions"] for r in records])),
                "mean_latency_ms": float(np.mean([r["latency_ms"] for r in records]))}
+    if len(env.worlds) > 1:
+        summary["success_per_world"] = {w.name: float(np.mean([r["success"] for r in records if r["world"] == w.name]))
+                                        for w in env.worlds}
     failures = [r for r in records if not r["success"]]
     summary["failures_repeating_a_blocked_move"] = (
         float(np.mean([repeats_blocked_move(env, r) for r in failures])) if failures else 0.0)

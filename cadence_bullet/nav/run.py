@@ -18,17 +18,30 @@ SCHEMA_VERSION = 2
 
 
 def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dict:
-    """The description of a run whose training env is ``env`` (a CadenceNavEnv on the cache)."""
-    b = env.backend
+    """The description of a run whose training env is ``env`` (a CadenceNavEnv on the cache).
+
+    One world: ``cache`` and ``paths`` are folders and ``inputs`` names the world, its motion and
+    its path request. Several: ``cache`` and ``paths`` are lists in the env's world order, and
+    ``inputs`` has ``worlds``, one such entry per world."""
     from cadence_bullet.nav.algorithms import model_class
 
-    return {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
-            "model_class": model_class(cfg).__name__, "mode": mode, "static_rho": static_rho,
-            "seed": seed, "preset": cfg.to_dict(),
-            "cache": str(Path(b.cache.folder).resolve()), "paths": str(Path(env.paths_dir).resolve()),
-            "inputs": {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
-                       "moves": b.moves_key, "paths_request": env.paths_request,
-                       "predictions": None if b.ground_truth else b.model_sha}}
+    def inputs(w) -> dict:
+        b = w.backend
+        return {"world": {"dir": str(b.world_dir.resolve()), "world_json_sha256": b.world_sha256},
+                "moves": b.moves_key, "paths_request": w.paths_request}
+
+    record = {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
+              "model_class": model_class(cfg).__name__, "mode": mode, "static_rho": static_rho,
+              "seed": seed, "preset": cfg.to_dict()}
+    caches = [str(Path(w.backend.cache.folder).resolve()) for w in env.worlds]
+    paths = [str(w.paths_dir.resolve()) for w in env.worlds]
+    b = env.worlds[0].backend
+    predictions = None if b.ground_truth else b.model_sha
+    if len(env.worlds) == 1:
+        return {**record, "cache": caches[0], "paths": paths[0],
+                "inputs": {**inputs(env.worlds[0]), "predictions": predictions}}
+    return {**record, "cache": caches, "paths": paths,
+            "inputs": {"worlds": [inputs(w) for w in env.worlds], "predictions": predictions}}
 
 
 def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Preset, dict]:
@@ -58,13 +71,67 @@ def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Prese
     return fallback, record
 
 
-def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0):
-    """The env a run was trained and tested in: same cache, paths, mode, widths and predictions."""
+def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0, world: str | Path | None = None,
+            paths: str | Path | None = None):
+    """The env a run was trained and tested in: same caches, paths, mode, widths and predictions;
+    with ``world`` (a world folder; ``paths`` its path set, default WORLD/paths) the same policy
+    inputs on that world instead (its cache at caches/WORLD)."""
+    from cadence_bullet import folders
     from cadence_bullet.nav.env import CadenceNavEnv
 
     model = (record.get("inputs") or {}).get("predictions")
-    return CadenceNavEnv(record["cache"], record["paths"], cfg, mode=record["mode"], static_rho=record["static_rho"],
+    caches, path_sets = record["cache"], record["paths"]
+    if world is not None:
+        caches, path_sets = check_world_inputs([world], record["mode"] == "ground_truth", model,
+                                               [paths or folders.paths(world)])
+    return CadenceNavEnv(caches, path_sets, cfg, mode=record["mode"], static_rho=record["static_rho"],
                          seed=seed, model=model, backend=backend)
+
+
+def check_world_inputs(worlds: list[str | Path], ground_truth: bool, predictions: str | None = None,
+                       paths: list[str | Path] | None = None) -> tuple[list[Path], list[Path]]:
+    """The caches and path sets of ``worlds`` (caches/WORLD, ``paths`` or WORLD/paths), after
+    checking that every one is there: the worlds of one preset, each with
+    its cache, its path set and (outside ground-truth mode) the predictions the policy sees.
+
+    Raises:
+        ConfigError / DatasetError: one line naming the first missing stage and the command that
+        makes it.
+    """
+    from cadence_bullet import folders
+
+    worlds = [Path(w) for w in worlds]
+    paths = [Path(p) for p in paths] if paths is not None else [folders.paths(w) for w in worlds]
+    presets = {}
+    for w in worlds:
+        spec = w / "world.json"
+        try:
+            presets[w] = json.loads(spec.read_text())["preset"]
+        except FileNotFoundError:
+            raise DatasetError(f"{w}: no world.json (make it with: cadence world generate --preset PRESET "
+                               f"--seed SEED --out {w})") from None
+        except (ValueError, KeyError, TypeError) as e:
+            raise DatasetError(f"{spec}: malformed ({type(e).__name__}: {e})") from None
+    if len(set(presets.values())) > 1:
+        listed = ", ".join(f"{w} ({p})" for w, p in presets.items())
+        raise ConfigError(f"worlds of several presets ({listed}): the worlds of one policy share one preset")
+    caches = []
+    for w, p in zip(worlds, paths, strict=True):
+        cache = folders.cache(w)
+        if not (cache / "manifest.json").is_file():
+            raise DatasetError(f"{cache}: missing (the cache of {w}; make it with: cadence cache --world {w} "
+                               f"--out {cache})")
+        if not (p / "manifest.json").is_file():
+            raise DatasetError(f"{p}: missing (the path set of {w}; make it with: cadence paths --world {w} "
+                               f"--out {p})")
+        if not ground_truth:
+            manifest = json.loads((cache / "manifest.json").read_text())
+            sha = predictions or manifest.get("latest_predictions")
+            if sha not in manifest.get("predictions", {}):
+                raise DatasetError(f"{cache}: no depth-network predictions {sha or ''} (make them with: "
+                                   f"cadence mde predict --cache {cache} --model MODEL)")
+        caches.append(cache)
+    return caches, paths
 
 
 CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last": "checkpoint.zip"}
@@ -72,13 +139,15 @@ CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last":
 
 
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
-                 fallback: Preset | None = None, checkpoint: str = "best") -> dict:
+                 fallback: Preset | None = None, checkpoint: str = "best", world: str | Path | None = None,
+                 paths: str | Path | None = None) -> dict:
     """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
-    where there is none) on ``split`` in the run's own env; writes ``eval_SPLIT.json``
-    (``eval_SPLIT_live.json``; ``eval_SPLIT_CHECKPOINT.json`` for another checkpoint) and returns
-    the summary. Flown live, the same paths are also flown on the cache: ``same_actions_as_cache``
-    is the share of paths whose action sequence is identical (a policy should not tell the two
-    apart)."""
+    where there is none) on ``split`` in the run's own env, or on ``world`` (a world of the same
+    preset, ``paths`` its path set: a world the policy never saw); writes ``eval_SPLIT.json``
+    (``eval_SPLIT_live.json``; ``eval_SPLIT_CHECKPOINT.json`` for another checkpoint;
+    ``eval_SPLIT_on_WORLD[_PATHS].json`` on another world) and returns the summary. Flown live,
+    the same paths are also flown on the cache: ``same_actions_as_cache`` is the share of paths
+    whose action sequence is identical (a policy should not tell the two apart)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -87,7 +156,9 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
 
     run = Path(run_dir)
     cfg, record = load_run(run, fallback)
-    env = run_env(record, cfg, backend=backend)
+    if world is not None and backend != "cache":
+        raise ConfigError("evaluating on another world uses the cache backend")
+    env = run_env(record, cfg, backend=backend, world=world, paths=paths)
     name = CHECKPOINTS[checkpoint]
     if checkpoint == "best" and not (run / name).is_file():
         name = CHECKPOINTS["last"]
@@ -103,5 +174,9 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
         summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
         env.backend.close()
     suffix = ("" if backend == "cache" else f"_{backend}") + ("" if checkpoint == "best" else f"_{checkpoint}")
+    if world is not None:
+        suffix += f"_on_{Path(world).name}" + ("" if paths is None or Path(paths).name == "paths"
+                                               else f"_{Path(paths).name}")
+        summary["world"] = str(world)
     atomic_write_json(run / f"eval_{split}{suffix}.json", {"summary": summary, "paths": records})
     return summary

@@ -77,15 +77,16 @@ def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: V
 def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
                  static_rho: float = 1.0, seed: int = 0, progress: bool = False, predictions: str | None = None
                  ) -> dict:
-    """``predictions``: which depth network's predictions in the cache the policy sees (its 16-hex
-    name; None: the cache's latest)."""
+    """``cache_dir`` and ``paths_dir``: one world's, or lists of several worlds' (training episodes
+    from every world, validation and test on every world's hold-out paths); ``predictions``: which
+    depth network's predictions in the caches the policy sees (its 16-hex name; None: the latest)."""
     out = Path(out)
     d = cfg.dqn
     # the envs check the inputs (cache, paths, one world) before anything is written to the run folder
     vec = training_envs(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=predictions)
     env = vec.envs[0]  # the warm start's
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1,
-                             backend=env.backend)
+                             backend=env.backends)
     out.mkdir(parents=True, exist_ok=True)
     config = run_record(cfg, mode, static_rho, seed, env)
     if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured

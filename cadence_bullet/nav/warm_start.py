@@ -43,10 +43,34 @@ class Demonstrations:
         return len(self.actions)
 
 
+def per_world(env: CadenceNavEnv, n_paths: int, seed: int) -> list[tuple[int, int, int]]:
+    """(world, paths, seed) for each of ``env``'s worlds: ``n_paths`` shared out as evenly as it
+    goes (the first worlds get the remainder); world 0 keeps ``seed``, so that one world draws
+    what it always drew."""
+    k = len(env.worlds)
+    return [(w, n_paths // k + (w < n_paths % k), seed + 100_003 * w) for w in range(k)]
+
+
 def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True
                            ) -> Demonstrations:
-    """Replay ``n_paths`` train paths (a seeded choice) in ``env``; with ``all_optimal`` every
-    optimal action of a state is expert, else only the one on the stored path."""
+    """Replay ``n_paths`` train paths (a seeded choice, shared out over the env's worlds) in
+    ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
+    the stored path."""
+    parts = []
+    for world, n, world_seed in per_world(env, n_paths, seed):
+        env.use_world(world)
+        parts.append(_demonstrations_in_world(env, n, world_seed, all_optimal))
+    if len(parts) == 1:
+        return parts[0]
+    return Demonstrations(
+        obs={k: np.concatenate([p.obs[k] for p in parts]) for k in parts[0].obs},
+        actions=np.concatenate([p.actions for p in parts]), rewards=np.concatenate([p.rewards for p in parts]),
+        next_obs={k: np.concatenate([p.next_obs[k] for p in parts]) for k in parts[0].next_obs},
+        dones=np.concatenate([p.dones for p in parts]), expert=np.concatenate([p.expert for p in parts]))
+
+
+def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool) -> Demonstrations:
+    """collect_demonstrations in the env's current world."""
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
@@ -91,11 +115,24 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     motions from there, so that pre-training also sees the states a learner drifts into.
 
     ``batch`` paths fly at once (one forward pass per step for all of them, the env's episode state
-    swapped in per path); the result is in path order whatever the batch (tested).
+    swapped in per path); the result is in path order whatever the batch (tested). The paths are
+    shared out over the env's worlds as the demonstrations' are.
 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
+    parts = []
+    for world, n, world_seed in per_world(env, n_paths, seed):
+        env.use_world(world)
+        parts.append(_label_in_world(env, model, n, world_seed, batch))
+    if len(parts) == 1:
+        return parts[0]
+    return ({k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]},
+            np.concatenate([p[1] for p in parts]))
+
+
+def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: int) -> tuple[dict, np.ndarray]:
+    """label_policy_states in the env's current world."""
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]

@@ -22,3 +22,25 @@ def nav_data(tiny_world, tmp_path_factory):
     predict_into_cache(root / "cache", root / "model", progress=False)
     make_paths(tiny_world, root / "paths", cfg, seed=0)
     return root / "cache", root / "paths", cfg
+
+
+@pytest.fixture(scope="session")
+def two_worlds(nav_data, tmp_path_factory):
+    """Two tiny worlds (seeds 7 and 8) laid out as the stages' default folders under one root
+    (worlds/W, caches/W, worlds/W/paths), each cache with the predictions of nav_data's model."""
+    from cadence_bullet.data.cache import build_cache
+    from cadence_bullet.data.paths import make_paths
+    from cadence_bullet.perception.predict import predict_into_cache
+    from cadence_bullet.world.build import generate_world
+
+    cache7, _, cfg = nav_data
+    root = tmp_path_factory.mktemp("two-worlds")
+    worlds = []
+    for seed in (7, 8):
+        world = root / "worlds" / f"tiny-{seed}"
+        generate_world(cfg.world, seed, "tiny", world)
+        build_cache(world, root / "caches" / world.name, cfg, progress=False)
+        predict_into_cache(root / "caches" / world.name, cache7.parent / "model", progress=False)
+        make_paths(world, world / "paths", cfg, seed=0)
+        worlds.append(world)
+    return root, worlds, cfg
