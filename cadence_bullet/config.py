@@ -380,6 +380,9 @@ class DQNConfig:
     """Gradient steps per round; ``replay_ratio`` gives the transitions sampled per transition."""
     target_update_interval: int = 2000
     """Transitions between target-network updates."""
+    n_steps: int = 1
+    """n-step returns of the replayed transitions (``nav.replay.DictNStepReplayBuffer``; 1: the
+    one-step TD target). DQfD's demonstrations keep one-step targets."""
     exploration_steps: int = 30000
     """Steps over which epsilon falls from 1 to exploration_final_eps."""
     exploration_initial_eps: float = 0.2
@@ -409,7 +412,7 @@ class DQNConfig:
     preset's full buffer (100,000 transitions of 3 x 36 x 64 depth maps) is 1.4 GB on disk."""
 
     def __post_init__(self) -> None:
-        _check(min(self.total_timesteps, self.batch_size, self.buffer_size, self.n_envs, self.train_freq,
+        _check(min(self.total_timesteps, self.batch_size, self.buffer_size, self.n_envs, self.train_freq, self.n_steps,
                    self.gradient_steps, self.cnn_features, *self.cnn_channels) > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")

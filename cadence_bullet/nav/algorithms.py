@@ -31,7 +31,8 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
     """The model of ``cfg`` (its ``dqn`` and ``dqfd`` sections) on ``env`` (a CadenceNavEnv or a
     VecEnv of them, :func:`cadence_bullet.nav.env.training_envs`): the depth-stack CNN features
     extractor, SB3's MultiInputPolicy (its factorised-head variant for ``dqn.q_head``
-    factorised), exploration over ``dqn.exploration_steps`` transitions."""
+    factorised), exploration over ``dqn.exploration_steps`` transitions, n-step returns for
+    ``dqn.n_steps`` > 1."""
     cls, d, q = model_class(cfg), cfg.dqn, cfg.dqfd
     extra = ({"demo_fraction": q.demo_in_batch, "demo_margin": q.demo_margin, "demo_weight": q.demo_margin_weight}
              if cls is DQfD else {})
@@ -39,6 +40,11 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
     if d.q_head == "factorised":
         nav_env = (env.envs[0] if hasattr(env, "envs") else env).unwrapped
         policy, head = FactorisedQPolicy, {"n_widths": int(nav_env.action_space.n) // nav_env.n_motion}
+    if d.n_steps > 1:
+        from cadence_bullet.nav.replay import DictNStepReplayBuffer
+
+        extra.update(replay_buffer_class=DictNStepReplayBuffer,
+                     replay_buffer_kwargs={"n_steps": d.n_steps, "gamma": d.gamma})
     return cls(policy, env, learning_rate=d.learning_rate, buffer_size=d.buffer_size,
                learning_starts=d.learning_starts, batch_size=d.batch_size, gamma=d.gamma, train_freq=d.train_freq,
                gradient_steps=d.gradient_steps, target_update_interval=d.target_update_interval,
