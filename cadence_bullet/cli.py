@@ -348,7 +348,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         raise ConfigError("--paths needs --world (a run's own paths come from its config.json)")
     summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
-                           world=args.world, paths=args.paths)
+                           world=args.world, paths=args.paths, agreement=args.expert_agreement)
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -494,6 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="which saved model: the best on validation (default), the warm start before RL, the last")
     ev2.add_argument("--world", type=Path, default=None,
                      help="fly another world of the run's preset (its cache and --paths) instead of the run's own")
+    ev2.add_argument("--expert-agreement", action="store_true",
+                     help="also the share of the states along the split's planner paths where the policy's greedy "
+                          "motion is optimal (an imitation's hold-out step accuracy)")
     ev2.add_argument("--paths", type=Path, default=None,
                      help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
                           "over the whole map)")

@@ -140,14 +140,16 @@ CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last":
 
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
                  fallback: Preset | None = None, checkpoint: str = "best", world: str | Path | None = None,
-                 paths: str | Path | None = None) -> dict:
+                 paths: str | Path | None = None, agreement: bool = False) -> dict:
     """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
     where there is none) on ``split`` in the run's own env, or on ``world`` (a world of the same
     preset, ``paths`` its path set: a world the policy never saw); writes ``eval_SPLIT.json``
     (``eval_SPLIT_live.json``; ``eval_SPLIT_CHECKPOINT.json`` for another checkpoint;
     ``eval_SPLIT_on_WORLD[_PATHS].json`` on another world) and returns the summary. Flown live,
     the same paths are also flown on the cache: ``same_actions_as_cache`` is the share of paths
-    whose action sequence is identical (a policy should not tell the two apart)."""
+    whose action sequence is identical (a policy should not tell the two apart). With
+    ``agreement`` the summary adds ``expert_agreement``: the share of the states along the split's
+    planner paths where the policy's greedy motion is optimal (``nav.warm_start.expert_agreement``)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -167,6 +169,10 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     model = load_model(run / name, record["model_class"])
     summary, records = evaluate_policy(model, env, split, n_paths)
     summary["backend"] = backend
+    if agreement:
+        from cadence_bullet.nav.warm_start import expert_agreement
+
+        summary["expert_agreement"] = expert_agreement(model, env, split)
     if backend == "live":
         _, on_cache = evaluate_policy(model, run_env(record, cfg), split, n_paths)
         same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]

@@ -51,15 +51,15 @@ def per_world(env: CadenceNavEnv, n_paths: int, seed: int) -> list[tuple[int, in
     return [(w, n_paths // k + (w < n_paths % k), seed + 100_003 * w) for w in range(k)]
 
 
-def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True
-                           ) -> Demonstrations:
-    """Replay ``n_paths`` train paths (a seeded choice, shared out over the env's worlds) in
+def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True,
+                           split: str = "train") -> Demonstrations:
+    """Replay ``n_paths`` paths of ``split`` (a seeded choice, shared out over the env's worlds) in
     ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
     the stored path."""
     parts = []
     for world, n, world_seed in per_world(env, n_paths, seed):
         env.use_world(world)
-        parts.append(_demonstrations_in_world(env, n, world_seed, all_optimal))
+        parts.append(_demonstrations_in_world(env, n, world_seed, all_optimal, split))
     if len(parts) == 1:
         return parts[0]
     return Demonstrations(
@@ -69,9 +69,10 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
         dones=np.concatenate([p.dones for p in parts]), expert=np.concatenate([p.expert for p in parts]))
 
 
-def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool) -> Demonstrations:
+def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool,
+                             split: str) -> Demonstrations:
     """collect_demonstrations in the env's current world."""
-    paths = env.paths["train"]
+    paths = env.paths[split]
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
     planner = env.planner
@@ -82,7 +83,7 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
     per_path: dict[int, dict[str, list]] = {}
     for i in by_target(idx, paths.target):  # one search per target
         rows = per_path[i] = {k: [] for k in keys}
-        obs, _ = env.reset(options={"split": "train", "index": i})
+        obs, _ = env.reset(options={"split": split, "index": i})
         ctg = planner.goal_cost_to_go(tuple(int(v) for v in paths.target[i])) if all_optimal else None
         for step, a in enumerate(paths.actions_of(i)):
             e = env.episode
@@ -145,6 +146,25 @@ def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: i
     rows = [r for i in idx for r in labelled[i]]
     return {"depth": np.stack([r[0] for r in rows]), "vec": np.stack([r[1] for r in rows])}, np.stack(
         [r[2] for r in rows])
+
+
+def expert_agreement(model, env: CadenceNavEnv, split: str = "test", batch_size: int = 1024) -> float:
+    """The share of the states along the planner's paths of ``split`` (every path, every world)
+    where ``model``'s greedy motion starts a shortest path: an imitation's step accuracy on states
+    the expert visits (every optimal motion counts; a factorised head's motion values decide)."""
+    policy, hits, states = model.policy, 0, 0
+    policy.set_training_mode(False)
+    for k, w in enumerate(env.worlds):
+        env.use_world(k)
+        demos = _demonstrations_in_world(env, len(w.paths[split]), 0, True, split)
+        states += len(demos)
+        with th.no_grad():
+            for s in range(0, len(demos), batch_size):
+                o, _ = policy.obs_to_tensor({key: v[s:s + batch_size] for key, v in demos.obs.items()})
+                expert = th.as_tensor(demos.expert[s:s + batch_size], device=model.device)
+                q, mask = supervised_logits(model.q_net, o, expert)
+                hits += int(mask.gather(1, q.argmax(1, keepdim=True)).sum())
+    return hits / states
 
 
 def expert_cross_entropy(q: th.Tensor, expert: th.Tensor) -> th.Tensor:

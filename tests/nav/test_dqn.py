@@ -609,3 +609,24 @@ def test_the_warm_start_of_a_factorised_head_teaches_motions_and_leaves_the_widt
     model.set_demonstrations(demos)
     model.pretrain_on_demonstrations(20, learning_rate=1e-3)  # TD on the demonstrations' random widths
     assert not th.equal(head.state_dict()["width.weight"], before["width.weight"])
+
+
+@pytest.mark.parametrize("q_head", ["joint", "factorised"])
+def test_expert_agreement_is_the_share_of_planner_states_where_the_greedy_action_is_optimal(nav_data, q_head):
+    """Counted by hand with predict() on every state along the test split's planner paths, for both
+    heads (a factorised head's greedy action carries its greedy motion)."""
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.warm_start import collect_demonstrations, expert_agreement, pretrain_q_network
+
+    cache, paths, cfg = nav_data
+    cfg = apply_overrides(cfg, {"dqn": {"q_head": q_head}})
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = make_model(env, cfg)
+    demos = collect_demonstrations(env, 60, seed=0)
+    pretrain_q_network(model, demos.obs, demos.expert, epochs=2)
+    share = expert_agreement(model, env, "test")
+    states = collect_demonstrations(env, len(env.paths["test"]), seed=0, split="test")
+    actions, _ = model.predict(states.obs, deterministic=True)
+    assert share == pytest.approx(float(np.mean(states.expert[np.arange(len(states)), actions])), abs=1e-12)
+    assert 0.0 < share < 1.0
