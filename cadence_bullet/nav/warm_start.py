@@ -51,22 +51,32 @@ def per_world(env: CadenceNavEnv, n_paths: int, seed: int) -> list[tuple[int, in
     return [(w, n_paths // k + (w < n_paths % k), seed + 100_003 * w) for w in range(k)]
 
 
+def _in_each_world(env: CadenceNavEnv, n_paths: int, seed: int, collect) -> list:
+    """``collect(n, seed)`` in each of ``env``'s worlds in turn, with per_world's shares; the
+    parts in world order."""
+    parts = []
+    for world, n, world_seed in per_world(env, n_paths, seed):
+        env.use_world(world)
+        parts.append(collect(n, world_seed))
+    return parts
+
+
+def _concatenated(parts: list[dict]) -> dict:
+    """Dicts of arrays laid end to end, key by key."""
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
 def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True,
                            split: str = "train") -> Demonstrations:
     """Replay ``n_paths`` paths of ``split`` (a seeded choice, shared out over the env's worlds) in
     ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
     the stored path."""
-    parts = []
-    for world, n, world_seed in per_world(env, n_paths, seed):
-        env.use_world(world)
-        parts.append(_demonstrations_in_world(env, n, world_seed, all_optimal, split))
+    parts = _in_each_world(env, n_paths, seed, lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split))
     if len(parts) == 1:
         return parts[0]
-    return Demonstrations(
-        obs={k: np.concatenate([p.obs[k] for p in parts]) for k in parts[0].obs},
-        actions=np.concatenate([p.actions for p in parts]), rewards=np.concatenate([p.rewards for p in parts]),
-        next_obs={k: np.concatenate([p.next_obs[k] for p in parts]) for k in parts[0].next_obs},
-        dones=np.concatenate([p.dones for p in parts]), expert=np.concatenate([p.expert for p in parts]))
+    return Demonstrations(**{f: (_concatenated([getattr(p, f) for p in parts]) if f.endswith("obs") else
+                                 np.concatenate([getattr(p, f) for p in parts]))
+                             for f in ("obs", "actions", "rewards", "next_obs", "dones", "expert")})
 
 
 def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool,
@@ -122,14 +132,10 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
-    parts = []
-    for world, n, world_seed in per_world(env, n_paths, seed):
-        env.use_world(world)
-        parts.append(_label_in_world(env, model, n, world_seed, batch))
+    parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch))
     if len(parts) == 1:
         return parts[0]
-    return ({k: np.concatenate([p[0][k] for p in parts]) for k in parts[0][0]},
-            np.concatenate([p[1] for p in parts]))
+    return _concatenated([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
 def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: int) -> tuple[dict, np.ndarray]:
