@@ -487,6 +487,10 @@ class WarmStartConfig:
     """Train paths flown per DAgger round."""
     dagger_epochs: int = 3
     """Epochs over the aggregated labels after each DAgger round."""
+    calibrate_values: bool = False
+    """After the classifier, fit the factorised head's state value to the demonstrations' returns
+    (``nav.warm_start.calibrate_state_values``; the greedy policy is unchanged), so that RL's first
+    TD targets are on the scale of the returns rather than of the classifier's logits."""
 
     def __post_init__(self) -> None:
         _check(min(self.demo_paths, self.pretrain_epochs, self.dagger_rounds, self.dagger_paths,

@@ -29,7 +29,8 @@ class Demonstrations:
 
     obs, next_obs: dicts of ``depth`` (N, tau, H, W) uint8 and ``vec`` (N, 4 tau) float32;
     actions: (N,) int64 the action taken; rewards: (N,) float32; dones: (N,) float32, 1 where the
-    step reached the goal; expert: (N, n_actions) bool, the actions counted as expert.
+    step reached the goal; expert: (N, n_actions) bool, the actions counted as expert; returns:
+    (N,) float32, the discounted return (``dqn.gamma``) from each state to the end of its path.
     """
 
     obs: dict[str, np.ndarray]
@@ -38,6 +39,7 @@ class Demonstrations:
     next_obs: dict[str, np.ndarray]
     dones: np.ndarray
     expert: np.ndarray
+    returns: np.ndarray
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -76,7 +78,7 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
         return parts[0]
     return Demonstrations(**{f: (_concatenated([getattr(p, f) for p in parts]) if f.endswith("obs") else
                                  np.concatenate([getattr(p, f) for p in parts]))
-                             for f in ("obs", "actions", "rewards", "next_obs", "dones", "expert")})
+                             for f in ("obs", "actions", "rewards", "next_obs", "dones", "expert", "returns")})
 
 
 def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool,
@@ -111,12 +113,20 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
             obs = next_obs
             if terminated or truncated:
                 break
-    rows = {k: [v for i in idx for v in per_path[i][k]] for k in keys}
+    gamma = env.cfg.dqn.gamma
+    for i in idx:  # the return to go along each path, backwards from its last step
+        to_go, g = [], 0.0
+        for r in reversed(per_path[i]["r"]):
+            g = r + gamma * g
+            to_go.append(g)
+        per_path[i]["ret"] = to_go[::-1]
+    rows = {k: [v for i in idx for v in per_path[i][k]] for k in (*keys, "ret")}
     return Demonstrations(
         obs={"depth": np.stack(rows["depth"]), "vec": np.stack(rows["vec"])},
         actions=np.array(rows["a"], np.int64), rewards=np.array(rows["r"], np.float32),
         next_obs={"depth": np.stack(rows["next_depth"]), "vec": np.stack(rows["next_vec"])},
-        dones=np.array(rows["done"], np.float32), expert=np.stack(rows["expert"]))
+        dones=np.array(rows["done"], np.float32), expert=np.stack(rows["expert"]),
+        returns=np.array(rows["ret"], np.float32))
 
 
 def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, batch: int = 64
@@ -241,10 +251,55 @@ def pretrain_q_network(model, obs: dict | list[dict], expert: np.ndarray | list[
     return acc
 
 
+def calibrate_state_values(model, demos: Demonstrations, ridge: float = 1e-3, batch_size: int = 1024) -> dict:
+    """Fit a factorised head's state-value output V (its last linear layer alone, by ridge least
+    squares on the trunk's features) so that Q(s, a) of each demonstration step equals its
+    discounted return to go, and copy the result into the target network. The classifier leaves V
+    free (a softmax ignores it), so before this the Q-values do not track returns at all; V adds
+    the same to every action of a state, so the greedy policy is unchanged (tested).
+
+    Returns:
+        the mean squared error of Q(s, a) against the returns before and after, and the
+        correlation after.
+
+    Raises:
+        ConfigError: the model has no factorised head (``dqn.q_head``).
+    """
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.nav.dqn import FactorisedQHead
+
+    head = model.q_net.q_net
+    if not isinstance(head, FactorisedQHead):
+        raise ConfigError("warm_start.calibrate_values needs dqn.q_head: factorised (a state value to fit)")
+    hidden, rest = [], []
+    with th.no_grad():
+        for s in range(0, len(demos), batch_size):
+            o, _ = model.policy.obs_to_tensor({k: v[s:s + batch_size] for k, v in demos.obs.items()})
+            features = model.q_net.extract_features(o, model.q_net.features_extractor)
+            h, q = head.trunk(features), head(features)
+            taken = th.as_tensor(demos.actions[s:s + batch_size, None], device=model.device)
+            hidden.append(h.double())
+            rest.append((q.gather(1, taken)[:, 0] - head.value(h)[:, 0]).double())  # Q minus V: the advantages
+        h, rest = th.cat(hidden), th.cat(rest)
+        g = th.as_tensor(demos.returns, dtype=th.float64, device=model.device)
+        before = float(((rest + head.value(h.float())[:, 0].double() - g) ** 2).mean())
+    x = th.cat([h, th.ones(len(h), 1, dtype=th.float64, device=h.device)], 1)  # features and a bias
+    wb = th.linalg.solve(x.T @ x + ridge * th.eye(x.shape[1], dtype=th.float64, device=h.device), x.T @ (g - rest))
+    with th.no_grad():
+        head.value.weight.copy_(wb[:-1, None].T.float())
+        head.value.bias.copy_(wb[-1:].float())
+    q_taken = rest + (x @ wb)
+    model.q_net_target.load_state_dict(model.q_net.state_dict())
+    return {"mse_before": before, "mse_after": float(((q_taken - g) ** 2).mean()),
+            "correlation_after": float(th.corrcoef(th.stack([q_taken, g]))[0, 1])}
+
+
 def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
     """The whole warm start of a preset ``cfg`` on ``model`` before any RL: pre-train as a classifier
     on ``warm_start.demo_paths`` A* demonstrations, then ``warm_start.dagger_rounds`` DAgger rounds,
-    then (DQfD) ``dqfd.dqfd_pretrain_steps`` of DQfD's pre-training phase; with
+    then, with ``warm_start.calibrate_values``, the state values fitted to the demonstrations'
+    returns (:func:`calibrate_state_values`), then (DQfD) ``dqfd.dqfd_pretrain_steps`` of DQfD's
+    pre-training phase; with
     ``dqfd.demo_in_batch`` > 0 the demonstrations stay attached as DQfD's permanent set.
 
     Returns:
@@ -279,6 +334,9 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
                                  learning_rate=w.pretrain_learning_rate)
         lap("classifier")
         pre["dagger"].append({"states": len(more_expert), "accuracy": acc})
+    if w.calibrate_values:
+        pre["value_fit"] = calibrate_state_values(model, demos)
+        lap("classifier")
     if q.dqfd_pretrain_steps > 0:
         model.set_demonstrations(demos, seed)
         pre["dqfd_loss"] = model.pretrain_on_demonstrations(q.dqfd_pretrain_steps, w.pretrain_learning_rate)

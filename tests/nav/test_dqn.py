@@ -630,3 +630,46 @@ def test_expert_agreement_is_the_share_of_planner_states_where_the_greedy_action
     actions, _ = model.predict(states.obs, deterministic=True)
     assert share == pytest.approx(float(np.mean(states.expert[np.arange(len(states)), actions])), abs=1e-12)
     assert 0.0 < share < 1.0
+
+
+def test_calibrated_state_values_track_the_demonstrations_returns_and_leave_the_policy(nav_data):
+    """After the classifier, V alone is fitted: Q(s, a) of the demonstrations moves to their
+    returns to go (a least-squares fit beats the best constant), and every greedy action, on the
+    demonstrations and on test states, stays what it was. A joint head has no V: one clear error."""
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.warm_start import calibrate_state_values, collect_demonstrations, pretrain_q_network
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    model = make_model(env, cfg)
+    demos = collect_demonstrations(env, 60, seed=0)
+    ends = np.flatnonzero(demos.dones)  # A* paths end at the goal: each return is r + gamma x the next one
+    inside = np.setdiff1d(np.arange(len(demos) - 1), ends)
+    assert np.allclose(demos.returns[ends], demos.rewards[ends], atol=1e-5)
+    assert np.allclose(demos.returns[inside], demos.rewards[inside] + cfg.dqn.gamma * demos.returns[inside + 1],
+                       atol=1e-4)  # float32 sums of up to ~20 terms of size <= 40
+    pretrain_q_network(model, demos.obs, demos.expert, epochs=2)
+    test = collect_demonstrations(env, len(env.paths["test"]), seed=0, split="test")
+    before = [model.predict(d.obs, deterministic=True)[0] for d in (demos, test)]
+    head = model.q_net.q_net
+    with th.no_grad():
+        o, _ = model.policy.obs_to_tensor(demos.obs)
+        features = model.q_net.extract_features(o, model.q_net.features_extractor)
+        advantages = (head(features).gather(1, th.as_tensor(demos.actions[:, None]))[:, 0]
+                      - head.value(head.trunk(features))[:, 0]).numpy()
+    fit = calibrate_state_values(model, demos)
+    after = [model.predict(d.obs, deterministic=True)[0] for d in (demos, test)]
+    assert all(np.array_equal(b, a) for b, a in zip(before, after, strict=True))
+    with th.no_grad():
+        o, _ = model.policy.obs_to_tensor(demos.obs)
+        q = model.q_net(o).gather(1, th.as_tensor(demos.actions[:, None]))[:, 0].numpy()
+        q_target = model.q_net_target(o).gather(1, th.as_tensor(demos.actions[:, None]))[:, 0].numpy()
+    assert np.mean((q - demos.returns) ** 2) == pytest.approx(fit["mse_after"], rel=1e-3)
+    assert np.array_equal(q, q_target)
+    assert fit["mse_after"] < fit["mse_before"] and fit["correlation_after"] > 0.5
+    assert fit["mse_after"] < np.var(demos.returns - advantages)  # the best constant V's error
+    joint = make_model(env, apply_overrides(cfg, {"dqn": {"q_head": "joint"}}))
+    with pytest.raises(ConfigError, match="calibrate_values needs dqn.q_head"):
+        calibrate_state_values(joint, demos)
