@@ -40,7 +40,7 @@ FLAG_KEYS: dict[str, dict[str, str]] = {
     "cache": {"workers": "cache.workers"},
     "mde train": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
     "mde experiments": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
-    "train": {"rhos": "nav.rhos", "timesteps": "dqn.total_timesteps"},
+    "train": {"rhos": "nav.rhos", "timesteps": "dqn.total_timesteps", "world_seeds": "nav.world_seeds"},
 }
 # keys that follow from another flag's value
 DERIVED_KEYS = {"nav.rhos": lambda rhos: {"nav.initial_rho": max(rhos)}}  # start at the largest width
@@ -133,6 +133,17 @@ def cmd_paths(args: argparse.Namespace) -> int:
         short = f"; levels short of their share: {info['levels_short']}" if info["levels_short"] else ""
         print(f"{out}/{info['file']}: {info['count']} {split} paths, per level {info['per_level']}{short}")
     return 0
+
+
+def _seeds(text: str) -> list[int]:
+    """A flag of comma-separated seeds: ``7,9,10``."""
+    try:
+        seeds = [int(t) for t in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of seeds") from None
+    if any(s < 0 for s in seeds):
+        raise argparse.ArgumentTypeError(f"{text!r}: seeds must be >= 0")
+    return seeds
 
 
 def _floats(text: str) -> list[float]:
@@ -301,11 +312,13 @@ def cmd_train(args: argparse.Namespace) -> int:
                          static_rho=record["static_rho"], seed=record["seed"], progress=not args.quiet,
                          predictions=(record.get("inputs") or {}).get("predictions"))
     else:
+        cfg, seed = _config(args)
+        if args.world is None and cfg.nav.world_seeds:  # the config's worlds, at their default folders
+            args.world = [folders.world(cfg.name, s) for s in cfg.nav.world_seeds]
         if args.world is None or args.out is None:
             from cadence_bullet.errors import ConfigError
 
-            raise ConfigError("train needs --world and --out (or --resume RUN)")
-        cfg, seed = _config(args)
+            raise ConfigError("train needs --world (or --world-seeds, nav.world_seeds) and --out (or --resume RUN)")
         cache, paths = _nav_inputs(args)
         r = train_policy(cache, paths, args.out, cfg, args.mode, static_rho=args.static_rho, seed=seed,
                          progress=not args.quiet, predictions=_predictions_name(args.predictions))
@@ -461,6 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--world", type=Path, nargs="+", default=None,
                     help="world folder (its cache and paths are found), or several of one preset: episodes "
                          "from every world's training quadrants, validation and test on every hold-out quadrant")
+    tr.add_argument("--world-seeds", type=_seeds, default=None,
+                    help="without --world: train on worlds/PRESET-SEED of each seed, e.g. 7,9,10 (nav.world_seeds)")
     tr.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
     tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
     tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")

@@ -334,6 +334,11 @@ class NavConfig:
     """Potential-based shaping in training episodes: Phi = -this x the planner's actions to the goal,
     the reward gains gamma Phi(s') - Phi(s) (Ng et al. 1999; the optimal policy is unchanged, the
     credit for a step towards the goal comes at once; 0: off)."""
+    world_seeds: tuple[int, ...] = ()
+    """The worlds a policy trains on when ``cadence train`` is given no ``--world``: worlds/PRESET-SEED
+    for each seed, with their caches and path sets at the default folders (episodes from every
+    world's training quadrants, validation and test on every hold-out quadrant); empty: ``--world``
+    is required."""
 
     @property
     def vec_per_step(self) -> int:
@@ -347,6 +352,8 @@ class NavConfig:
         _check(self.initial_rho in self.rhos, f"nav.initial_rho {self.initial_rho} is not one of nav.rhos")
         _check(self.time_limit_factor_train > 0 and self.time_limit_factor_eval > 0, "nav time limits > 0")
         _check(self.shaping_per_action >= 0, "nav.shaping_per_action must be >= 0")
+        _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
+            self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 
 
 @dataclass(frozen=True)

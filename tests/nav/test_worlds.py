@@ -128,10 +128,12 @@ def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(t
     no_cache.mkdir(exist_ok=True)
     (no_cache / "world.json").write_text(json.dumps({"preset": "tiny"}))
     cases = [
-        (["worlds/tiny-7", "worlds/quick-3"], "ground_truth", "several presets"),
-        (["worlds/tiny-7", "worlds/tiny-9"], "ground_truth", "cadence cache --world worlds/tiny-9"),
-        (["worlds/tiny-7", "worlds/nowhere"], "ground_truth", "cadence world generate"),
-        (["worlds/tiny-7", "worlds/tiny-8"], "adaptive", "cadence mde predict --cache caches/tiny-8"),
+        (["--world", "worlds/tiny-7", "worlds/quick-3"], "ground_truth", "several presets"),
+        (["--world", "worlds/tiny-7", "worlds/tiny-9"], "ground_truth", "cadence cache --world worlds/tiny-9"),
+        (["--world", "worlds/tiny-7", "worlds/nowhere"], "ground_truth", "cadence world generate"),
+        (["--world-seeds", "7,11"], "ground_truth", "worlds/tiny-11: no world.json"),  # the seeds' folders
+        (["--world-seeds", "7,7"], "ground_truth", "nav.world_seeds must be distinct"),
+        (["--world", "worlds/tiny-7", "worlds/tiny-8"], "adaptive", "cadence mde predict --cache caches/tiny-8"),
     ]
     import shutil
 
@@ -143,7 +145,7 @@ def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(t
             m["predictions"], m["latest_predictions"] = {}, None
             manifest.write_text(json.dumps(m))
         capsys.readouterr()
-        code = main(["train", "--preset", "tiny", "--world", *worlds_given, "--mode", mode, "--timesteps", "10",
+        code = main(["train", "--preset", "tiny", *worlds_given, "--mode", mode, "--timesteps", "10",
                      "--out", str(tmp_path / "r"), "--quiet"])
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and expected in err, err
