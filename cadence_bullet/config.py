@@ -588,6 +588,9 @@ PRESETS: dict[str, Preset] = {
         camera=CameraConfig(width_px=128, height_px=72),
         drone=DroneConfig(move_magnitudes_m=(2.0, 4.0, 8.0, 16.0, 32.0)),
         collect=CollectConfig(n_samples=20000, shard_size=500),
+        # three training worlds: ground truth +7.6 points on quick-7's hold-out paths and +6.5 on an
+        # unseen world over one world's policies, 3 seeds each (README)
+        nav=NavConfig(world_seeds=(7, 9, 10)),
     ),
     "paper": Preset(
         name="paper",
