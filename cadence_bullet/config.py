@@ -589,8 +589,10 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(2.0, 4.0, 8.0, 16.0, 32.0)),
         collect=CollectConfig(n_samples=20000, shard_size=500),
         # three training worlds: ground truth +7.6 points on quick-7's hold-out paths and +6.5 on an
-        # unseen world over one world's policies, 3 seeds each (README)
+        # unseen world over one world's policies; with the values calibrated, adaptive RL gains +10.6
+        # points over its warm start (3 seeds each, README)
         nav=NavConfig(world_seeds=(7, 9, 10)),
+        warm_start=WarmStartConfig(calibrate_values=True),
     ),
     "paper": Preset(
         name="paper",
