@@ -312,6 +312,10 @@ def cmd_train(args: argparse.Namespace) -> int:
                          static_rho=record["static_rho"], seed=record["seed"], progress=not args.quiet,
                          predictions=(record.get("inputs") or {}).get("predictions"))
     else:
+        if args.world is not None and args.world_seeds is not None:
+            from cadence_bullet.errors import ConfigError
+
+            raise ConfigError("give --world or --world-seeds, not both")
         cfg, seed = _config(args)
         if args.world is None and cfg.nav.world_seeds:  # the config's worlds, at their default folders
             args.world = [folders.world(cfg.name, s) for s in cfg.nav.world_seeds]

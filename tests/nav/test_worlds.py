@@ -133,6 +133,7 @@ def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(t
         (["--world", "worlds/tiny-7", "worlds/nowhere"], "ground_truth", "cadence world generate"),
         (["--world-seeds", "7,11"], "ground_truth", "worlds/tiny-11: no world.json"),  # the seeds' folders
         (["--world-seeds", "7,7"], "ground_truth", "nav.world_seeds must be distinct"),
+        (["--world", "worlds/tiny-7", "--world-seeds", "7,8"], "ground_truth", "not both"),
         (["--world", "worlds/tiny-7", "worlds/tiny-8"], "adaptive", "cadence mde predict --cache caches/tiny-8"),
     ]
     import shutil
