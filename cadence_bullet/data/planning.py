@@ -184,7 +184,8 @@ class Planner:
             src = np.tile(np.arange(n_states, dtype=np.int32), n_actions)
             keep = dst != src
             dst, src = dst[keep], src[keep]
-            order = np.argsort(dst, kind="stable")
+            # a stable sort of 16-bit keys is a radix sort (2x timsort's speed) where the states fit
+            order = np.argsort(dst.astype(np.uint16) if n_states <= 1 << 16 else dst, kind="stable")
             indptr = np.zeros(n_states + 1, np.int64)
             np.cumsum(np.bincount(dst, minlength=n_states), out=indptr[1:])
             self._pred = (indptr, src[order])

@@ -11,6 +11,7 @@ cache mode, and the transition function A* plans with.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Literal
 
 import numpy as np
@@ -98,6 +99,8 @@ class GridMotion:
                  step_free: np.ndarray | None = None):
         self.occupied = np.asarray(occupied, bool)
         self.n = self.occupied.shape[0]
+        self.grid_res_m = float(grid_res_m)
+        self.magnitudes_m = tuple(float(m) for m in magnitudes_m)
         self.actions = action_set(magnitudes_m)
         self.steps = np.array([0, 0] + [int(round(a.magnitude_m / grid_res_m)) for a in self.actions[2:]])
         self.step_free = steps_from_free(~self.occupied) if step_free is None else np.asarray(step_free, bool)
@@ -105,6 +108,10 @@ class GridMotion:
             raise ValueError(f"step_free has shape {self.step_free.shape}, expected (4, {self.n}, {self.n})")
         self.run = run_lengths(self.step_free)
         self._table: np.ndarray | None = None
+
+    def with_step_free(self, step_free: np.ndarray) -> GridMotion:
+        """The same grid and moves over another (4, n, n) table of free steps."""
+        return GridMotion(self.occupied, self.grid_res_m, self.magnitudes_m, step_free=step_free)
 
     def step(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, int, str | None]:
         """Apply one action; returns (ix, iy, heading, cells moved, stopped_by).
@@ -134,15 +141,24 @@ class GridMotion:
     def transition_table(self) -> np.ndarray:
         """(n_actions, n * n * 4) int32: the next state index of every (action, state)."""
         if self._table is None:
-            n = self.n
-            ix, iy, h = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), np.arange(4), indexing="ij"))
-            table = np.empty((len(self.actions), n * n * 4), np.int32)
-            table[0] = self.state_index(ix, iy, (h - 1) % 4)
-            table[1] = self.state_index(ix, iy, (h + 1) % 4)
-            step = np.array(HEADING_STEP)
-            for a, act in enumerate(self.actions[2:], start=2):
-                mh = np.array([move_heading(k, act.kind) for k in range(4)])[h]
-                k = np.minimum(self.steps[a], self.run[mh, ix, iy])
-                table[a] = self.state_index(ix + k * step[mh, 0], iy + k * step[mh, 1], h)
-            self._table = table
+            rotations, base, run_index, steps, delta = _move_geometry(self.n, tuple(int(k) for k in self.steps))
+            k = np.minimum(steps, self.run.reshape(-1)[run_index])  # cells each move flies
+            self._table = np.concatenate([rotations, base + k * delta]).astype(np.int32)
         return self._table
+
+
+@lru_cache(maxsize=4)
+def _move_geometry(n: int, steps: tuple[int, ...]):
+    """What every grid motion of this size and move table shares (the table's index arithmetic):
+    the rotations' (2, S) next states, each state's (S,) own index, for each move the (m, S) index
+    into the (4, n, n) run lengths of the direction it goes, its (m, 1) magnitude in cells and its
+    (m, S) state-index change per cell; S = n * n * 4, m the moves."""
+    ix, iy, h = (a.ravel() for a in np.meshgrid(np.arange(n), np.arange(n), np.arange(4), indexing="ij"))
+    state = (ix * n + iy) * 4
+    rotations = np.stack([state + (h - 1) % 4, state + (h + 1) % 4])
+    kinds = [kind for kind in ("strafe_right", "strafe_left", "forward") for _ in range((len(steps) - 2) // 3)]
+    mh = np.stack([np.array([move_heading(k, kind) for k in range(4)])[h] for kind in kinds])
+    run_index = (mh * n + ix) * n + iy
+    offset = np.array(HEADING_STEP)[mh]  # (m, S, 2)
+    delta = (offset[..., 0] * n + offset[..., 1]) * 4
+    return rotations, state + h, run_index, np.array(steps[2:])[:, None], delta
