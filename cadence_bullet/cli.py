@@ -513,9 +513,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="which saved model: the best on validation (default), the warm start before RL, the last")
     ev2.add_argument("--world", type=Path, default=None,
                      help="fly another world of the run's preset (its cache and --paths) instead of the run's own")
-    ev2.add_argument("--expert-agreement", action="store_true",
-                     help="also the share of the states along the split's planner paths where the policy's greedy "
-                          "motion is optimal (an imitation's hold-out step accuracy)")
+    ev2.add_argument("--expert-agreement", nargs="?", const="planner", default=None, choices=("planner", "seen_map"),
+                     help="also the share of the states along the expert's flights of the split where the policy's "
+                          "greedy motion is optimal (an imitation's hold-out step accuracy); the expert: planner "
+                          "(A* on the whole map, default) or seen_map (the map as far as the drone has seen it)")
     ev2.add_argument("--paths", type=Path, default=None,
                      help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
                           "over the whole map)")

@@ -30,6 +30,7 @@ Renderer = Literal["tiny", "egl"]
 SplitMode = Literal["random", "quadrant"]
 YawMode = Literal["continuous", "headings"]
 Algorithm = Literal["double_dqn", "dqn"]
+Expert = Literal["planner", "seen_map"]
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -483,6 +484,11 @@ class WarmStartConfig:
     """A* train paths replayed as demonstrations for pre-training (0: no warm start)."""
     demo_all_optimal: bool = True
     """Count every optimal motion of a demonstration state as expert (else only A*'s)."""
+    expert: Expert = "planner"
+    """Who demonstrates and labels DAgger's states: 'planner' (A* on the whole map) or 'seen_map'
+    (the planner on the map as far as the drone has seen it, unseen cells free, replanned as it
+    sees more: ``data.seen_map``; it flies its own demonstrations, about 2x A*'s length, and
+    costs about 15 ms a labelled state on quick)."""
     pretrain_epochs: int = 12
     """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
     pretrain_learning_rate: float = 5e-4

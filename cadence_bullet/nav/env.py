@@ -115,6 +115,8 @@ class NavWorld:
     """[heading][ix][iy] -> the 3 range values of the vector (``nav.range_in_vec``), else None."""
     planner: object = None
     """The planner on this world's motion model, built on first use."""
+    seen_map: object = None
+    """The seen-map expert's knowledge of this world (``data.seen_map.SeenMap``), built on first use."""
 
     @property
     def name(self) -> str:
@@ -379,6 +381,18 @@ class CadenceNavEnv(gym.Env):
         if self.world.planner is None:
             self.world.planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
         return self.world.planner
+
+    @property
+    def seen_map(self):
+        """The seen-map expert on the current world (:class:`cadence_bullet.data.seen_map.SeenMap`:
+        the camera's field of view and range, the distance sensor's range), built on first use."""
+        from cadence_bullet.data.seen_map import SeenMap
+
+        if self.world.seen_map is None:
+            c = self.cfg
+            self.world.seen_map = SeenMap(self.motion, c.paths.goal_radius_m, c.camera.hfov_deg, c.camera.max_range_m,
+                                          c.drone.range_max_m)
+        return self.world.seen_map
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
         """World (x, y) metres of a cell centre."""

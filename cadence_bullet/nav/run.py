@@ -148,8 +148,10 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     ``eval_SPLIT_on_WORLD[_PATHS].json`` on another world) and returns the summary. Flown live,
     the same paths are also flown on the cache: ``same_actions_as_cache`` is the share of paths
     whose action sequence is identical (a policy should not tell the two apart). With
-    ``agreement`` the summary adds ``expert_agreement``: the share of the states along the split's
-    planner paths where the policy's greedy motion is optimal (``nav.warm_start.expert_agreement``)."""
+    ``agreement`` ("planner" or "seen_map", the expert; None: not measured) the summary adds
+    ``expert_agreement``: the share of the states along that expert's flights of the split where
+    the policy's greedy motion is one of its optimal ones (``nav.warm_start.expert_agreement``;
+    ``seen_map_agreement`` for the seen-map expert)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -172,7 +174,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     if agreement:
         from cadence_bullet.nav.warm_start import expert_agreement
 
-        summary["expert_agreement"] = expert_agreement(model, env, split)
+        key = "expert_agreement" if agreement == "planner" else f"{agreement}_agreement"
+        summary[key] = expert_agreement(model, env, split, expert=agreement)
     if backend == "live":
         _, on_cache = evaluate_policy(model, run_env(record, cfg), split, n_paths)
         same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]

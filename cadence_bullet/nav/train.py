@@ -127,7 +127,8 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     resumed_without_demos = getattr(model, "demonstrations", False) is None
     if remaining > 0 and resumed_without_demos and w.demo_paths > 0 and cfg.dqfd.demo_in_batch > 0:
         # resumed: the demonstrations are rebuilt (deterministic from the seed), not saved
-        model.set_demonstrations(collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal), seed)
+        model.set_demonstrations(collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal,
+                                                         expert=w.expert), seed)
     if remaining > 0:
         callbacks = CallbackList([CurriculumCallback(schedule), validation,
                                   _Checkpoint(out, d.checkpoint_steps, schedule, validation)])

@@ -4,7 +4,11 @@ planner, and DQfD's pre-training phase; the demonstrations then stay as DQfD's p
 (Hester et al. 2018; the warm start of the reference calibration). ``warm_start`` runs it all.
 
 Every optimal motion of a state counts as expert (from a backward search of the target's goal
-disk), not only the one A* happened to take. In adaptive mode the width of each demonstration
+disk), not only the one A* happened to take. The expert is the planner on the whole map
+(``warm_start.expert: planner``) or the seen-map expert (``seen_map``,
+:mod:`cadence_bullet.data.seen_map`: the planner on the map as far as the drone has seen it, unseen
+cells free), which flies its own demonstrations and labels DAgger's states from what the learner's
+own flight has shown. In adaptive mode the width of each demonstration
 step is drawn at random and every width counts as expert: the motion is taught, the width is
 left for the RL to learn from the energy term (with a factorised Q head, ``dqn.q_head``, the
 classifier's loss does not reach the width output at all).
@@ -12,6 +16,7 @@ classifier's loss does not reach the width output at all).
 
 from __future__ import annotations
 
+import itertools
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -68,12 +73,20 @@ def _concatenated(parts: list[dict]) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+EXPERTS = ("planner", "seen_map")
+
+
 def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True,
-                           split: str = "train") -> Demonstrations:
+                           split: str = "train", expert: str = "planner") -> Demonstrations:
     """Replay ``n_paths`` paths of ``split`` (a seeded choice, shared out over the env's worlds) in
     ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
-    the stored path."""
-    parts = _in_each_world(env, n_paths, seed, lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split))
+    the stored path. With ``expert`` "seen_map" the seen-map expert flies from each path's start
+    to its target (a seeded choice among its optimal motions each step, up to the time limit), and
+    its optimal motions are the expert ones (``all_optimal`` is then moot)."""
+    if expert not in EXPERTS:
+        raise ValueError(f"expert {expert!r} is not one of {EXPERTS}")
+    parts = _in_each_world(env, n_paths, seed,
+                           lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split, expert))
     if len(parts) == 1:
         return parts[0]
     return Demonstrations(**{f: (_concatenated([getattr(p, f) for p in parts]) if f.endswith("obs") else
@@ -82,7 +95,7 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
 
 
 def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool,
-                             split: str) -> Demonstrations:
+                             split: str, expert: str = "planner") -> Demonstrations:
     """collect_demonstrations in the env's current world."""
     paths = env.paths[split]
     gen = np.random.default_rng(seed)
@@ -96,15 +109,26 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
     for i in by_target(idx, paths.target):  # one search per target
         rows = per_path[i] = {k: [] for k in keys}
         obs, _ = env.reset(options={"split": split, "index": i})
-        ctg = planner.goal_cost_to_go(tuple(int(v) for v in paths.target[i])) if all_optimal else None
-        for step, a in enumerate(paths.actions_of(i)):
+        target = tuple(int(v) for v in paths.target[i])
+        if expert == "seen_map":
+            flight, pick = env.seen_map.flight(target), np.random.default_rng([seed, i])
+            moves = itertools.repeat(None)  # the expert decides each step, up to the time limit
+        else:
+            ctg = planner.goal_cost_to_go(target) if all_optimal else None
+            moves = iter(paths.actions_of(i))
+        for step, a in enumerate(moves):
             e = env.episode
-            state = int(env.motion.state_index(e.ix, e.iy, e.heading))
-            if ctg is None:
-                motion_ok = np.arange(n_motion) == a
+            if expert == "seen_map":
+                flight.observe(e.ix, e.iy, e.heading)
+                motion_ok = flight.optimal_motions(e.ix, e.iy, e.heading)
+                if not motion_ok.any():
+                    break  # cut off from the goal even on the optimistic map
+                a, width = int(pick.choice(np.flatnonzero(motion_ok))), int(pick.integers(n_rho))
             else:
-                motion_ok = ctg[table[:, state]] == ctg[state] - 1
-            action = int(a) + n_motion * int(widths[i][step])
+                state = int(env.motion.state_index(e.ix, e.iy, e.heading))
+                motion_ok = (np.arange(n_motion) == a) if ctg is None else ctg[table[:, state]] == ctg[state] - 1
+                width = int(widths[i][step])
+            action = int(a) + n_motion * int(width)
             next_obs, reward, terminated, truncated, _ = env.step(action)
             for k, v in (("depth", obs["depth"]), ("vec", obs["vec"]), ("a", action), ("r", reward),
                          ("next_depth", next_obs["depth"]), ("next_vec", next_obs["vec"]),
@@ -129,11 +153,13 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
         returns=np.array(rows["ret"], np.float32))
 
 
-def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, batch: int = 64
-                        ) -> tuple[dict, np.ndarray]:
+def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, batch: int = 64,
+                        expert: str = "planner") -> tuple[dict, np.ndarray]:
     """DAgger (Ross et al. 2011) with the planner as the expert: fly ``model`` (greedy) on
     ``n_paths`` train paths (a seeded choice) and label every state it visits with the optimal
-    motions from there, so that pre-training also sees the states a learner drifts into.
+    motions from there, so that pre-training also sees the states a learner drifts into. With
+    ``expert`` "seen_map" the labels are the seen-map expert's on the map as far as that flight
+    has seen it.
 
     ``batch`` paths fly at once (one forward pass per step for all of them, the env's episode state
     swapped in per path); the result is in path order whatever the batch (tested). The paths are
@@ -142,21 +168,32 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
-    parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch))
+    parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch, expert))
     if len(parts) == 1:
         return parts[0]
     return _concatenated([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
-def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: int) -> tuple[dict, np.ndarray]:
+def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: int,
+                    expert: str = "planner") -> tuple[dict, np.ndarray]:
     """label_policy_states in the env's current world."""
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
     labelled: dict[int, list] = {i: [] for i in idx}
+    flights: dict[int, object] = {}  # path -> its seen-map flight (paths fly interleaved)
+    n_rho = len(env.rhos) if env.mode == "adaptive" else 1
     for event, i, obs, *_ in fly_paths(env, model, "train", by_target(idx, paths.target), batch):
         if event == "act":
-            optimal = env.optimal_actions()
+            if expert == "seen_map":
+                e = env.episode
+                if i not in flights:
+                    flights[i] = env.seen_map.flight((e.tx, e.ty))
+                flight = flights[i]
+                flight.observe(e.ix, e.iy, e.heading)
+                optimal = np.tile(flight.optimal_motions(e.ix, e.iy, e.heading), n_rho)
+            else:
+                optimal = env.optimal_actions()
             if optimal.any():  # not at the goal (nor cut off from it)
                 labelled[i].append((obs["depth"], obs["vec"], optimal))
     rows = [r for i in idx for r in labelled[i]]
@@ -164,15 +201,18 @@ def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: i
         [r[2] for r in rows])
 
 
-def expert_agreement(model, env: CadenceNavEnv, split: str = "test", batch_size: int = 1024) -> float:
-    """The share of the states along the planner's paths of ``split`` (every path, every world)
-    where ``model``'s greedy motion starts a shortest path: an imitation's step accuracy on states
-    the expert visits (every optimal motion counts; a factorised head's motion values decide)."""
+def expert_agreement(model, env: CadenceNavEnv, split: str = "test", batch_size: int = 1024,
+                     expert: str = "planner") -> float:
+    """The share of the states along the expert's flights over the paths of ``split`` (every path,
+    every world) where ``model``'s greedy motion is one of the expert's optimal ones: an
+    imitation's step accuracy on states the expert visits (every optimal motion counts; a
+    factorised head's motion values decide). ``expert``: "planner" (A*'s paths, shortest on the
+    whole map) or "seen_map" (the seen-map expert's own flights and labels)."""
     policy, hits, states = model.policy, 0, 0
     policy.set_training_mode(False)
     for k, w in enumerate(env.worlds):
         env.use_world(k)
-        demos = _demonstrations_in_world(env, len(w.paths[split]), 0, True, split)
+        demos = _demonstrations_in_world(env, len(w.paths[split]), 0, True, split, expert)
         states += len(demos)
         with th.no_grad():
             for s in range(0, len(demos), batch_size):
@@ -318,7 +358,7 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
         clock[0] = now
 
     started = clock[0]
-    demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal)
+    demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal, expert=w.expert)
     lap("demonstrations")
     acc = pretrain_q_network(model, demos.obs, demos.expert, w.pretrain_epochs, seed=seed,
                              learning_rate=w.pretrain_learning_rate)
@@ -326,7 +366,7 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
     pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
     obs, expert = [demos.obs], [demos.expert]  # the aggregated labels, in parts (no copy of the whole)
     for r in range(w.dagger_rounds):
-        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r)
+        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r, expert=w.expert)
         lap("dagger_flights")
         obs.append(more_obs)
         expert.append(more_expert)

@@ -673,3 +673,35 @@ def test_calibrated_state_values_track_the_demonstrations_returns_and_leave_the_
     joint = make_model(env, apply_overrides(cfg, {"dqn": {"q_head": "joint"}}))
     with pytest.raises(ConfigError, match="calibrate_values needs dqn.q_head"):
         calibrate_state_values(joint, demos)
+
+
+def test_seen_map_demonstrations_and_dagger_labels_follow_the_seen_map_expert(nav_data):
+    """Its demonstrations fly its own choices (each taken motion one of its optimal ones) to the
+    goal, and not everywhere as A* would; DAgger's seen-map labels are the same whatever the batch
+    (interleaved flights keep their own maps); its agreement counts its own flights' states."""
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.warm_start import (
+        collect_demonstrations,
+        expert_agreement,
+        label_policy_states,
+        pretrain_q_network,
+    )
+
+    cache, paths, cfg = nav_data
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    seen = collect_demonstrations(env, 40, seed=0, expert="seen_map")
+    assert seen.expert[np.arange(len(seen)), seen.actions].all()
+    assert seen.dones.sum() == 40  # every flight arrives within the training time limit on tiny
+    planner = collect_demonstrations(env, 40, seed=0)
+    assert len(seen) >= len(planner) and not np.array_equal(seen.actions % env.n_motion,
+                                                             planner.actions[:len(seen)] % env.n_motion)
+    model = make_model(env, cfg)
+    pretrain_q_network(model, seen.obs, seen.expert, epochs=2)
+    one = label_policy_states(env, model, 12, seed=3, batch=1, expert="seen_map")
+    eight = label_policy_states(env, model, 12, seed=3, batch=8, expert="seen_map")
+    assert np.array_equal(one[1], eight[1]) and np.array_equal(one[0]["depth"], eight[0]["depth"])
+    assert not np.array_equal(one[1], label_policy_states(env, model, 12, seed=3, batch=8)[1])
+    share = expert_agreement(model, env, "test", expert="seen_map")
+    states = collect_demonstrations(env, len(env.paths["test"]), seed=0, split="test", expert="seen_map")
+    actions, _ = model.predict(states.obs, deterministic=True)
+    assert share == pytest.approx(float(np.mean(states.expert[np.arange(len(states)), actions])), abs=1e-12)
