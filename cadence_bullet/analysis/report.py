@@ -11,7 +11,9 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
 - ``rho_map.png``: the adaptive policy's mean width at each map cell it perceived from;
 - ``rho_factors.png``: the mean width against the FIFO's mean depth (obstacle density) and
   against the distance to the target;
-- ``report.json`` and ``report.md``: the numbers behind them.
+- ``report.json`` and ``report.md``: the numbers behind them, and the paper's headline table
+  (:func:`headline`): per policy the mean and spread over its seeds, each adaptive configuration
+  against the largest static pipeline in percent beside the paper's five numbers.
 """
 
 from __future__ import annotations
@@ -168,6 +170,87 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
     return figs
 
 
+PAPER_HEADLINE = {"acquisitions": -9.67, "latency": -74.8, "power": -16.1, "energy": -75.0, "success": 7.43}
+"""CADENCE against the largest static pipeline, percent (the paper's abstract; REFERENCE.md)."""
+
+_MEASURES = ("success", "acquisitions", "latency", "power", "energy")
+
+
+def _policy_key(run: dict) -> tuple:
+    c = run["config"]
+    rhos = tuple(c.get("preset", {}).get("nav", {}).get("rhos", ())) if run["mode"] == "adaptive" else ()
+    return run["mode"], float(c.get("static_rho") or 0.0) if run["mode"] == "static" else 0.0, rhos
+
+
+def headline(runs: list[dict]) -> dict:
+    """The paper's headline table from test summaries, runs of one policy (mode, static width,
+    adaptive widths) pooled over their seeds.
+
+    Per policy: ``success`` (test success rate), ``acquisitions`` (camera acquisitions per path),
+    ``latency`` (ms per depth inference: the paths' latency over their acquisitions), ``power``
+    (W while inferring: energy over latency, mJ / ms), ``energy`` (mJ of depth inference per
+    path); each as ``{"mean", "sd", "seeds"}`` (population sd over the seeds). Each adaptive policy
+    also gets ``vs_largest_static``: the percent change of each mean against the static policy
+    of the largest width (success also in points, ``success_points``), beside
+    :data:`PAPER_HEADLINE`.
+
+    Args:
+        runs: dicts with ``mode``, ``config`` (a run's config.json) and ``summary`` (its test.json's).
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault(_policy_key(r), []).append(r)
+    table = {}
+    for key, members in groups.items():
+        per_seed = {m: [] for m in _MEASURES}
+        for r in members:
+            s = r["summary"]
+            acquired = s["mean_acquisitions"]
+            per_seed["success"].append(s["success_rate"])
+            per_seed["acquisitions"].append(acquired)
+            per_seed["energy"].append(s["mean_energy_mJ"])
+            per_seed["latency"].append(s["mean_latency_ms"] / acquired if acquired else 0.0)
+            per_seed["power"].append(s["mean_energy_mJ"] / s["mean_latency_ms"] if s["mean_latency_ms"] else 0.0)
+        mode, rho, rhos = key
+        name = {"ground_truth": "ground-truth depth", "static": f"static rho {rho:g}",
+                "adaptive": "adaptive " + "/".join(f"{x:g}" for x in rhos)}[mode]
+        table[name] = {"mode": mode, "static_rho": rho, "runs": [r["name"] for r in members if "name" in r],
+                       **{m: {"mean": float(np.mean(v)), "sd": float(np.std(v)), "seeds": len(v)}
+                          for m, v in per_seed.items()}}
+    static = [v for v in table.values() if v["mode"] == "static"]
+    if static:
+        largest = max(static, key=lambda v: v["static_rho"])
+        for v in table.values():
+            if v["mode"] == "adaptive":
+                v["vs_largest_static"] = {m: (100.0 * (v[m]["mean"] - largest[m]["mean"]) / largest[m]["mean"]
+                                              if largest[m]["mean"] else None) for m in _MEASURES}
+                v["vs_largest_static"]["success_points"] = 100.0 * (v["success"]["mean"] - largest["success"]["mean"])
+    return table
+
+
+def _headline_md(table: dict) -> str:
+    def cell(v: dict, scale: float = 1.0, digits: int = 1) -> str:
+        return f"{v['mean'] * scale:.{digits}f} +- {v['sd'] * scale:.{digits}f}"
+
+    lines = ["| policy | seeds | success (%) | acquisitions per path | latency per inference (ms) | power (W) | "
+             "depth energy per path (mJ) |", "|---|---|---|---|---|---|---|"]
+    for name, v in table.items():
+        lines.append(f"| {name} | {v['success']['seeds']} | {cell(v['success'], 100)} | {cell(v['acquisitions'])} | "
+                     f"{cell(v['latency'], digits=2)} | {cell(v['power'], digits=2)} | {cell(v['energy'], digits=0)} |")
+    changes = [(name, v["vs_largest_static"]) for name, v in table.items() if "vs_largest_static" in v]
+    if changes:
+        lines += ["", "| against the largest static pipeline | acquisitions | latency | power | energy | accuracy |",
+                  "|---|---|---|---|---|---|"]
+        pct = lambda x: "n/a" if x is None else f"{x:+.1f} %"  # noqa: E731
+        for name, c in changes:
+            lines.append(f"| {name} | {pct(c['acquisitions'])} | {pct(c['latency'])} | {pct(c['power'])} | "
+                         f"{pct(c['energy'])} | {pct(c['success'])} ({c['success_points']:+.1f} points) |")
+        p = PAPER_HEADLINE
+        lines.append(f"| the paper (CADENCE, alpha 256) | {p['acquisitions']:+.2f} % | {p['latency']:+.1f} % | "
+                     f"{p['power']:+.1f} % | {p['energy']:+.1f} % | {p['success']:+.2f} % |")
+    return "\n".join(lines) + "\n"
+
+
 def _table(runs: list[dict], base: dict) -> str:
     lines = ["| policy | test success | energy per path (mJ) | steps | acquisitions | latency per path (ms) |",
              "|---|---|---|---|---|---|"]
@@ -194,7 +277,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     report = {"runs": {r["name"]: {"label": r["label"], "test": r["summary"],
                                    "best_val_success": max((v["success_rate"] for v in r["validation"]), default=None)}
                        for r in runs},
-              "baselines": base}
+              "baselines": base, "headline": headline(runs)}
     static = [r for r in runs if r["mode"] == "static"]
     if static:
         largest = max(static, key=lambda r: r["static_rho"])
@@ -212,5 +295,5 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     for name, data in _figures(runs, base, world_dir).items():
         atomic_write_bytes(out / name, data)
     atomic_write_json(out / "report.json", report)
-    atomic_write_bytes(out / "report.md", _table(runs, base).encode())
+    atomic_write_bytes(out / "report.md", (_table(runs, base) + "\n" + _headline_md(report["headline"])).encode())
     return report

@@ -1,0 +1,42 @@
+"""The paper's headline table: policies pooled over seeds, CADENCE against the largest static."""
+
+import pytest
+
+from cadence_bullet.analysis.report import PAPER_HEADLINE, _headline_md, headline
+
+
+def _run(mode: str, seed: int, success: float, acquisitions: float, latency_ms: float, energy_mj: float,
+         static_rho: float = 1.0) -> dict:
+    config = {"static_rho": static_rho, "preset": {"nav": {"rhos": [1.0, 0.5, 0.0]}}}
+    summary = {"success_rate": success, "mean_acquisitions": acquisitions, "mean_latency_ms": latency_ms,
+               "mean_energy_mJ": energy_mj}
+    return {"name": f"{mode}-{static_rho:g}-s{seed}", "mode": mode, "config": config, "summary": summary}
+
+
+def test_headline_pools_seeds_and_compares_with_the_largest_static_width():
+    runs = [_run("static", 0, 0.40, 50, 500, 10_000), _run("static", 1, 0.30, 50, 500, 10_000),
+            _run("static", 0, 0.20, 50, 100, 1_000, static_rho=0.5),
+            _run("adaptive", 0, 0.45, 40, 200, 2_000), _run("adaptive", 1, 0.39, 44, 220, 3_000),
+            _run("ground_truth", 0, 0.5, 50, 0, 0)]
+    table = headline(runs)
+    assert set(table) == {"static rho 1", "static rho 0.5", "adaptive 1/0.5/0", "ground-truth depth"}
+    static, adaptive = table["static rho 1"], table["adaptive 1/0.5/0"]
+    assert static["success"] == pytest.approx({"mean": 0.35, "sd": 0.05, "seeds": 2})
+    assert static["latency"]["mean"] == pytest.approx(10.0)  # 500 ms over 50 inferences
+    assert static["power"]["mean"] == pytest.approx(20.0)  # 10,000 mJ over 500 ms
+    assert adaptive["latency"]["mean"] == pytest.approx((5.0 + 5.0) / 2)
+    assert adaptive["power"]["mean"] == pytest.approx((10.0 + 3000 / 220) / 2)
+    change = adaptive["vs_largest_static"]  # against rho 1, not rho 0.5
+    assert change["energy"] == pytest.approx(100 * (2_500 - 10_000) / 10_000)
+    assert change["acquisitions"] == pytest.approx(-16.0)
+    assert change["success"] == pytest.approx(100 * (0.42 - 0.35) / 0.35)
+    assert change["success_points"] == pytest.approx(7.0)
+    assert table["ground-truth depth"]["latency"]["mean"] == 0.0 and "vs_largest_static" not in static
+    md = _headline_md(table)
+    assert "| adaptive 1/0.5/0 | -16.0 % |" in md and f"{PAPER_HEADLINE['energy']:+.1f} %" in md
+
+
+def test_without_a_static_policy_there_is_nothing_to_compare_with():
+    table = headline([_run("adaptive", 0, 0.45, 40, 200, 2_000)])
+    assert "vs_largest_static" not in table["adaptive 1/0.5/0"]
+    assert "against the largest static" not in _headline_md(table)
