@@ -3,12 +3,15 @@
 Reads each run folder's ``config.json``, ``validation.json`` and ``test.json`` (``train_policy``),
 runs the random and greedy baselines on the same test paths, and writes into ``out``:
 
-- ``learning_curves.png``: validation success against environment steps, one line per run;
-- ``success_energy.png``: test success against the depth network's energy per path (static
-  policies hollow, adaptive solid, the ground-truth-depth policy a dashed line; the paper's
+- ``learning_curves.png``: validation success against environment steps, per policy the mean
+  over its seeds' runs with their min-max band;
+- ``success_energy.png``: test success against the depth network's energy per path, per policy
+  the mean over seeds with one-sd error bars (static policies hollow, adaptive solid, the
+  ground-truth-depth policy a dashed line, random and greedy their own markers; the paper's
   final-evaluation figure);
 - ``success_per_level.png``: test success per difficulty level, runs and baselines;
-- ``rho_map.png``: the adaptive policy's mean width at each map cell it perceived from;
+- ``rho_map.png``: the adaptive policy's mean width perceived in each cell of the hold-out
+  quadrant (:func:`perceived_width_grid`), over every heading and moving left;
 - ``rho_factors.png``: the mean width against the FIFO's mean depth (obstacle density) and
   against the distance to the target;
 - ``report.json`` and ``report.md``: the numbers behind them, and the paper's headline table
@@ -71,6 +74,25 @@ def _rho_stats(paths: list[dict]) -> dict:
     return {k: np.asarray(v, float) for k, v in (("rho", rho), ("x", x), ("y", y), ("depth", depth), ("dist", dist))}
 
 
+def perceived_width_grid(paths: list[dict], n: int, size_m: float, moving_left: bool = False) -> np.ndarray:
+    """(n, n) float, indexed [ix, iy]: the mean width of the depth maps perceived in each cell of an
+    n x n grid over [-size_m / 2, size_m / 2)^2, NaN where nothing was perceived. Observation t + 1
+    is perceived where action t ended (``trajectory[t + 1]``), with width ``rhos[t + 1]``; with
+    ``moving_left`` only those whose move went towards -x count."""
+    res = size_m / n
+    total, count = np.zeros(n * n), np.zeros(n * n)
+    for r in paths:
+        xy = np.asarray(r["trajectory"], float)
+        rho = np.asarray(r["rhos"], float)[1:len(xy)]
+        ends, starts = xy[1:len(rho) + 1], xy[:len(rho)]
+        keep = ends[:, 0] < starts[:, 0] - 1e-9 if moving_left else np.ones(len(rho), bool)
+        ij = np.clip(np.floor((ends[keep] + size_m / 2) / res).astype(int), 0, n - 1)
+        np.add.at(total, ij[:, 0] * n + ij[:, 1], rho[keep])
+        np.add.at(count, ij[:, 0] * n + ij[:, 1], 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan).reshape(n, n)
+
+
 def _binned(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
     ok = np.isfinite(x)
     x, y = x[ok], y[ok]
@@ -98,24 +120,38 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
     from cadence_bullet.plotting import plt, png_bytes
 
     figs = {}
+    groups = _by_policy(runs)
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    for r in runs:
-        if r["validation"]:
-            ax.plot([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]],
-                    marker=".", label=r["label"])
+    for name, members in groups.items():  # the mean over seeds on the union of their steps, min-max band
+        curves = [([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]])
+                  for r in members if r["validation"]]
+        if curves:  # up to where the shortest run stopped (early stopping): no seed is extrapolated
+            steps = np.unique(np.concatenate([c[0] for c in curves]))
+            steps = steps[steps <= min(c[0][-1] for c in curves)]
+            ys = np.array([np.interp(steps, *c) for c in curves])
+            (line,) = ax.plot(steps, ys.mean(0), marker=".", label=f"{name} ({len(curves)} seeds)")
+            if len(curves) > 1:
+                ax.fill_between(steps, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.2)
     figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    for r in runs:
-        s = r["summary"]
-        if r["mode"] == "ground_truth":
-            ax.axhline(s["success_rate"], ls="--", color="tab:green", label=r["label"])
+    for name, members in groups.items():  # mean over seeds, error bars one standard deviation
+        energy = np.array([r["summary"]["mean_energy_mJ"] for r in members])
+        success = np.array([r["summary"]["success_rate"] for r in members])
+        label = f"{name} ({len(members)} seeds)"
+        if members[0]["mode"] == "ground_truth":
+            ax.axhline(success.mean(), ls="--", color="tab:green", label=label)
+            if len(members) > 1:
+                ax.axhspan(success.mean() - success.std(), success.mean() + success.std(), color="tab:green",
+                           alpha=0.1)
         else:
-            solid = r["mode"] == "adaptive"
-            ax.plot(s["mean_energy_mJ"], s["success_rate"], "o", ms=8, label=r["label"],
-                    mfc="tab:orange" if solid else "none", mec="tab:orange" if solid else "tab:blue")
-    for name, s in base.items():
-        ax.plot(s["mean_energy_mJ"], s["success_rate"], "x", color="grey", label=f"{name} (rho 1)")
+            solid = members[0]["mode"] == "adaptive"
+            ax.errorbar(energy.mean(), success.mean(), xerr=energy.std(), yerr=success.std(), fmt="o", ms=8,
+                        label=label, color="tab:orange" if solid else "tab:blue",
+                        mfc="tab:orange" if solid else "none", capsize=3)
+    for (name, s), marker in zip(base.items(), ("x", "^"), strict=False):  # random, greedy
+        ax.plot(s["mean_energy_mJ"], s["success_rate"], marker, color="dimgrey", mfc="none", ms=7,
+                label=f"{name} (rho 1)")
     figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success")
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
@@ -138,22 +174,29 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
         # the map is one world's: a run of several worlds draws that world's paths on it
         name = world_dir.name if world_dir is not None else None
         on_map = [p for p in adaptive[0]["paths"] if p.get("world", name) == name]
-        st = _rho_stats(on_map)
-        fig, ax = plt.subplots(figsize=(5, 4.4))
         if world_dir is not None and (world_dir / "occupancy.npz").is_file():
             from cadence_bullet.world.spec import load_grids
 
             _, wcfg, grids = load_grids(world_dir)
-            occ, size = grids["occupied"], wcfg.size_m
-            half = size / 2
-            ax.imshow(occ.T, origin="lower", extent=(-half, half, -half, half), cmap="Greys", alpha=0.35)
-        sc = ax.scatter(st["x"], st["y"], c=st["rho"], s=6, cmap="viridis", vmin=0, vmax=1)
-        fig.colorbar(sc, ax=ax, label="chosen width rho (mean where points overlap)")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.set_title("adaptive policy: width chosen along the test paths", fontsize=9)
-        fig.tight_layout()
-        figs["rho_map.png"] = png_bytes(fig)
+            occ, size, holdout = grids["occupied"], wcfg.size_m, grids["holdout"]
+            n, half = occ.shape[0], wcfg.size_m / 2
+            ix, iy = np.nonzero(holdout)  # the test paths fly in the hold-out quadrant: draw that only
+            box = (ix.min(), ix.max() + 1, iy.min(), iy.max() + 1) if len(ix) else (0, n, 0, n)
+            res = size / n
+            extent = (-half + box[0] * res, -half + box[1] * res, -half + box[2] * res, -half + box[3] * res)
+            fig, axes = plt.subplots(1, 2, figsize=(9, 4.2))
+            for ax, left, title in ((axes[0], False, "all headings"), (axes[1], True, "moving left (-x)")):
+                grid = perceived_width_grid(on_map, n, size, moving_left=left)[box[0]:box[1], box[2]:box[3]]
+                ax.imshow(occ[box[0]:box[1], box[2]:box[3]].T, origin="lower", extent=extent, cmap="Greys",
+                          alpha=0.35)
+                im = ax.imshow(grid.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
+                ax.set_xlabel("x (m)")
+                ax.set_ylabel("y (m)")
+                ax.set_title(f"{title}: {int(np.isfinite(grid).sum())} cells", fontsize=9)
+            fig.colorbar(im, ax=axes, label="mean width rho perceived in the cell")
+            fig.suptitle("adaptive policy, hold-out test paths: the width of each depth map where it was "
+                         "perceived", fontsize=9)
+            figs["rho_map.png"] = png_bytes(fig)
 
         st = _rho_stats(adaptive[0]["paths"])
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
@@ -182,6 +225,21 @@ def _policy_key(run: dict) -> tuple:
     return run["mode"], float(c.get("static_rho") or 0.0) if run["mode"] == "static" else 0.0, rhos
 
 
+def _policy_name(key: tuple) -> str:
+    mode, rho, rhos = key
+    return {"ground_truth": "ground-truth depth", "static": f"static rho {rho:g}",
+            "adaptive": "adaptive " + "/".join(f"{x:g}" for x in rhos)}[mode]
+
+
+def _by_policy(runs: list[dict]) -> dict[str, list[dict]]:
+    """Runs of one policy (mode, static width, adaptive widths) together, whatever their seeds;
+    by policy name, in the order first met."""
+    groups: dict[str, list[dict]] = {}
+    for r in runs:
+        groups.setdefault(_policy_name(_policy_key(r)), []).append(r)
+    return groups
+
+
 def headline(runs: list[dict]) -> dict:
     """The paper's headline table from test summaries, runs of one policy (mode, static width,
     adaptive widths) pooled over their seeds.
@@ -197,11 +255,8 @@ def headline(runs: list[dict]) -> dict:
     Args:
         runs: dicts with ``mode``, ``config`` (a run's config.json) and ``summary`` (its test.json's).
     """
-    groups: dict[tuple, list[dict]] = {}
-    for r in runs:
-        groups.setdefault(_policy_key(r), []).append(r)
     table = {}
-    for key, members in groups.items():
+    for name, members in _by_policy(runs).items():
         per_seed = {m: [] for m in _MEASURES}
         for r in members:
             s = r["summary"]
@@ -211,9 +266,7 @@ def headline(runs: list[dict]) -> dict:
             per_seed["energy"].append(s["mean_energy_mJ"])
             per_seed["latency"].append(s["mean_latency_ms"] / acquired if acquired else 0.0)
             per_seed["power"].append(s["mean_energy_mJ"] / s["mean_latency_ms"] if s["mean_latency_ms"] else 0.0)
-        mode, rho, rhos = key
-        name = {"ground_truth": "ground-truth depth", "static": f"static rho {rho:g}",
-                "adaptive": "adaptive " + "/".join(f"{x:g}" for x in rhos)}[mode]
+        mode, rho, _ = _policy_key(members[0])
         table[name] = {"mode": mode, "static_rho": rho, "runs": [r["name"] for r in members if "name" in r],
                        **{m: {"mean": float(np.mean(v)), "sd": float(np.std(v)), "seeds": len(v)}
                           for m, v in per_seed.items()}}
@@ -254,7 +307,7 @@ def _headline_md(table: dict) -> str:
 def _table(runs: list[dict], base: dict) -> str:
     lines = ["| policy | test success | energy per path (mJ) | steps | acquisitions | latency per path (ms) |",
              "|---|---|---|---|---|---|"]
-    for label, s in [(r["label"], r["summary"]) for r in runs] + list(base.items()):
+    for label, s in [(f"{r['label']} ({r['name']})", r["summary"]) for r in runs] + list(base.items()):
         lines.append(f"| {label} | {s['success_rate']:.3f} | {s['mean_energy_mJ']:.1f} | {s['mean_steps']:.1f} | "
                      f"{s['mean_acquisitions']:.1f} | {s['mean_latency_ms']:.1f} |")
     return "\n".join(lines) + "\n"

@@ -1,8 +1,10 @@
-"""The paper's headline table: policies pooled over seeds, CADENCE against the largest static."""
+"""The report's numbers: the headline table (policies pooled over seeds, CADENCE against the largest
+static pipeline) and the width map."""
 
+import numpy as np
 import pytest
 
-from cadence_bullet.analysis.report import PAPER_HEADLINE, _headline_md, headline
+from cadence_bullet.analysis.report import PAPER_HEADLINE, _headline_md, headline, perceived_width_grid
 
 
 def _run(mode: str, seed: int, success: float, acquisitions: float, latency_ms: float, energy_mj: float,
@@ -40,3 +42,17 @@ def test_without_a_static_policy_there_is_nothing_to_compare_with():
     table = headline([_run("adaptive", 0, 0.45, 40, 200, 2_000)])
     assert "vs_largest_static" not in table["adaptive 1/0.5/0"]
     assert "against the largest static" not in _headline_md(table)
+
+
+def test_the_width_map_is_a_mean_per_cell_where_each_map_was_perceived():
+    """4 cells of 10 m over [-20, 20): the first observation (at the start) is not a choice; each
+    later one counts where its move ended; two in one cell average; moving left keeps only the
+    moves towards -x."""
+    path = {"trajectory": [(-15.0, -15.0), (5.0, -15.0), (6.0, -14.0), (-15.0, 15.0)],
+            "rhos": [1.0, 0.25, 0.75, 0.5]}
+    grid = perceived_width_grid([path], 4, 40.0)
+    assert grid[2, 0] == 0.5  # (0.25 + 0.75) / 2, both perceived in the cell at x in [0, 10), y in [-20, -10)
+    assert grid[0, 3] == 0.5 and np.isnan(grid[0, 0])  # the start's own width is not drawn
+    assert np.isfinite(grid).sum() == 2
+    left = perceived_width_grid([path], 4, 40.0, moving_left=True)
+    assert left[0, 3] == 0.5 and np.isfinite(left).sum() == 1
