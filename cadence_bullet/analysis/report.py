@@ -9,7 +9,8 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
   the mean over seeds with one-sd error bars (static policies hollow, adaptive solid, the
   ground-truth-depth policy a dashed line, random and greedy their own markers; the paper's
   final-evaluation figure);
-- ``success_per_level.png``: test success per difficulty level, runs and baselines;
+- ``success_per_level.png``: test success per difficulty level, per policy the mean over seeds, and
+  the baselines;
 - ``rho_map.png``: the adaptive policy's mean width perceived in each cell of the hold-out
   quadrant (:func:`perceived_width_grid`), over every heading and moving left;
 - ``rho_factors.png``: the mean width against the FIFO's mean depth (obstacle density) and
@@ -155,13 +156,13 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
     figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success")
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
-    entries = [(r["label"], r["summary"]) for r in runs] + list(base.items())
-    levels = sorted({int(k) for _, s in entries for k in s["success_per_level"]})
+    entries = [(f"{name} ({len(m)} seeds)", [r["summary"]["success_per_level"] for r in m])
+               for name, m in groups.items()] + [(name, [s["success_per_level"]]) for name, s in base.items()]
+    levels = sorted({int(k) for _, per_seed in entries for per in per_seed for k in per})
     w = 0.8 / len(entries)
-    for j, (label, s) in enumerate(entries):
-        per = {int(k): v for k, v in s["success_per_level"].items()}
-        ax.bar(np.arange(len(levels)) + (j - (len(entries) - 1) / 2) * w, [per.get(lv, 0.0) for lv in levels], w,
-               label=label)
+    for j, (label, per_seed) in enumerate(entries):  # the mean over seeds per level
+        mean = [np.mean([{int(k): v for k, v in per.items()}.get(lv, 0.0) for per in per_seed]) for lv in levels]
+        ax.bar(np.arange(len(levels)) + (j - (len(entries) - 1) / 2) * w, mean, w, label=label)
     ax.set_xticks(np.arange(len(levels)), [str(lv) for lv in levels])
     ax.set_xlabel("difficulty level (A* actions: 0 is <= 4, +1 per action)")
     ax.set_ylabel("test success")
