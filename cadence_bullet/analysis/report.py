@@ -14,7 +14,9 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
 - ``rho_map.png``: the adaptive policy's mean width perceived in each cell of the hold-out
   quadrant (:func:`perceived_width_grid`), over every heading and moving left;
 - ``rho_factors.png``: the mean width against the FIFO's mean depth (obstacle density) and
-  against the distance to the target;
+  against the distance to the target, with the spread and the steps per bin;
+- ``rho_behaviour.png``: the width against whether the avoidance stopped its move and against
+  the move's magnitude, and how long each width is kept (:func:`width_behaviour`);
 - ``report.json`` and ``report.md``: the numbers behind them, and the paper's headline table
   (:func:`headline`): per policy the mean and spread over its seeds, each adaptive configuration
   against the largest static pipeline in percent beside the paper's five numbers.
@@ -94,14 +96,46 @@ def perceived_width_grid(paths: list[dict], n: int, size_m: float, moving_left: 
         return np.where(count > 0, total / count, np.nan).reshape(n, n)
 
 
-def _binned(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, np.ndarray]:
+def _binned(x: np.ndarray, y: np.ndarray, bins: int = 10) -> tuple[np.ndarray, ...]:
+    """y binned by quantiles of x (NaN x left out): per bin the mean x, mean y, sd of y, count."""
     ok = np.isfinite(x)
     x, y = x[ok], y[ok]
     edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
     k = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, len(edges) - 2)
-    centres = np.array([x[k == i].mean() for i in range(len(edges) - 1) if (k == i).any()])
-    means = np.array([y[k == i].mean() for i in range(len(edges) - 1) if (k == i).any()])
-    return centres, means
+    filled = [i for i in range(len(edges) - 1) if (k == i).any()]
+    return (np.array([x[k == i].mean() for i in filled]), np.array([y[k == i].mean() for i in filled]),
+            np.array([y[k == i].std() for i in filled]), np.array([int((k == i).sum()) for i in filled]))
+
+
+def width_behaviour(paths: list[dict], magnitudes_m: list[float]) -> dict:
+    """How the widths an adaptive policy chose relate to its moves: the width chosen with each
+    action (``rhos[t + 1]`` with ``actions[t]``) by whether the avoidance stopped that move and by
+    the move's magnitude (m; 0 for a rotation), as ``{"mean", "sd", "steps"}``; and
+    ``persistence``: per width the lengths of its runs (the same width chosen that many steps in a
+    row within a path)."""
+    n_motion = 2 + 3 * len(magnitudes_m)
+    rho, avoided, magnitude, persistence = [], [], [], {}
+    for r in paths:
+        widths = r["rhos"][1:len(r["actions"]) + 1]
+        rho += widths
+        avoided += r.get("avoided", [None] * len(widths))[:len(widths)]
+        for a in r["actions"][:len(widths)]:
+            m = int(a) % n_motion
+            magnitude.append(0.0 if m < 2 else float(magnitudes_m[(m - 2) % len(magnitudes_m)]))
+        start = 0
+        for t in range(1, len(widths) + 1):
+            if t == len(widths) or widths[t] != widths[start]:
+                persistence.setdefault(float(widths[start]), []).append(t - start)
+                start = t
+    rho = np.asarray(rho, float)
+
+    def by(values) -> dict:
+        values = np.asarray(values, dtype=object)
+        return {k: {"mean": float(rho[values == k].mean()), "sd": float(rho[values == k].std()),
+                    "steps": int((values == k).sum())} for k in sorted({v for v in values if v is not None})}
+
+    return {"avoided": by(avoided), "magnitude": by(magnitude),
+            "persistence": {k: persistence[k] for k in sorted(persistence, reverse=True)}}
 
 
 def _finish(fig, ax, xlabel: str, ylabel: str) -> bytes:
@@ -203,14 +237,41 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
         fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
         for ax, key, xlabel in ((axes[0], "depth", "mean depth of the FIFO (m): low = cluttered"),
                                 (axes[1], "dist", "distance to the target (m)")):
-            cx, my = _binned(st[key], st["rho"])
-            ax.plot(cx, my, "o-")
+            cx, my, sd, count = _binned(st[key], st["rho"])
+            ax.errorbar(cx, my, yerr=sd, fmt="o-", capsize=3)
+            for x, y, k in zip(cx, my, count, strict=True):
+                ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(0, 6), fontsize=6, ha="center")
             ax.set_xlabel(xlabel)
-            ax.set_ylabel("mean rho chosen")
-            ax.set_ylim(0, 1)
+            ax.set_ylabel("mean rho chosen (+- sd; steps)")
+            ax.set_ylim(-0.05, 1.05)
             ax.grid(alpha=0.3)
         fig.tight_layout()
         figs["rho_factors.png"] = png_bytes(fig)
+
+        b = width_behaviour(adaptive[0]["paths"], adaptive[0]["config"]["preset"]["drone"]["move_magnitudes_m"])
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+        for ax, (title, groups) in zip(axes[:2], (("the move the width came with was stopped by the avoidance",
+                                                   b["avoided"]),
+                                                  ("the move's magnitude (m; 0: a rotation)", b["magnitude"])),
+                                       strict=True):
+            keys = list(groups)
+            means = [groups[k]["mean"] for k in keys]
+            ax.bar(range(len(keys)), means, yerr=[groups[k]["sd"] for k in keys], capsize=3, color="tab:purple")
+            ax.set_xticks(range(len(keys)), [f"{k}\n({groups[k]['steps']})" for k in keys], fontsize=7)
+            ax.set_title(title, fontsize=8)
+            ax.set_ylabel("mean rho chosen (+- sd; steps)")
+            ax.set_ylim(0, 1.05)
+        runs_of = b["persistence"]
+        for rho, lengths in runs_of.items():
+            counts = np.bincount(lengths)
+            axes[2].plot(np.arange(1, len(counts)), counts[1:], marker=".", label=f"rho {rho:g}")
+        axes[2].set_xlabel("steps a width is kept in a row")
+        axes[2].set_ylabel("runs")
+        axes[2].set_yscale("log")
+        axes[2].legend(fontsize=7)
+        axes[2].grid(alpha=0.3)
+        fig.tight_layout()
+        figs["rho_behaviour.png"] = png_bytes(fig)
     return figs
 
 
@@ -339,6 +400,14 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
             if r["mode"] == "adaptive" and largest["summary"]["mean_energy_mJ"] > 0:
                 report["runs"][r["name"]]["energy_vs_largest_static"] = (
                     r["summary"]["mean_energy_mJ"] / largest["summary"]["mean_energy_mJ"])
+    for r in runs:
+        if r["mode"] == "adaptive":
+            b = width_behaviour(r["paths"], r["config"]["preset"]["drone"]["move_magnitudes_m"])
+            b["persistence"] = {str(k): {"runs": len(v), "mean_steps": float(np.mean(v))}
+                                for k, v in b["persistence"].items()}
+            b["avoided"] = {str(k): v for k, v in b["avoided"].items()}
+            b["magnitude"] = {f"{k:g}": v for k, v in b["magnitude"].items()}
+            report["runs"][r["name"]]["width_behaviour"] = b
     world_dir = None
     try:
         cache = runs[0]["config"]["cache"]  # a run of several worlds: the first world's map

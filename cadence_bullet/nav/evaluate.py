@@ -21,11 +21,12 @@ def _new_record(env: CadenceNavEnv, paths, i: int, obs: dict, info: dict) -> dic
             "target": env.cell_centre(*(int(v) for v in paths.target[i])),
             "rhos": [info["rho"]], "trajectory": [info["position"]], "fifo_depth_m": [fifo_depth(obs)],
             "energy_mJ": info["energy_mJ"], "latency_ms": info["latency_ms"], "acquisitions": int(info["acquired"]),
-            "return": 0.0}
+            "avoided": [], "return": 0.0}
 
 
 def _add_step(rec: dict, action: int, obs: dict, info: dict, reward: float) -> None:
     rec["actions"].append(int(action))
+    rec["avoided"].append(bool(info["avoidance_triggered"]))
     rec["return"] += reward
     rec["rhos"].append(info["rho"])
     rec["trajectory"].append(info["position"])
@@ -66,7 +67,7 @@ def evaluate_policy(model, env: CadenceNavEnv, split: str = "val", n_paths: int 
         summary (success rate, per level, mean energy / steps / return / acquisitions / latency)
         and one record per path (success, steps, energy, the return (undiscounted sum of the env's
         rewards: success, path length and energy in the units the RL optimises), the rho and
-        action sequences, the trajectory
+        action sequences, whether the avoidance stopped each move (``avoided``), the trajectory
         (x, y) m and the FIFO's mean depth at every observation, the target (x, y) m, the world's
         folder name). An env of several worlds flies each world's paths of the split in turn
         (``n_paths`` shared out by their sizes) and adds ``success_per_world``.

@@ -56,3 +56,19 @@ def test_the_width_map_is_a_mean_per_cell_where_each_map_was_perceived():
     assert np.isfinite(grid).sum() == 2
     left = perceived_width_grid([path], 4, 40.0, moving_left=True)
     assert left[0, 3] == 0.5 and np.isfinite(left).sum() == 1
+
+
+def test_width_behaviour_pairs_each_width_with_the_move_it_came_with():
+    """Action t comes with width rhos[t + 1]; moves 2.. are strafe right, strafe left, forward over
+    the magnitudes; runs of one width are counted within each path."""
+    from cadence_bullet.analysis.report import width_behaviour
+
+    mags = [2.0, 8.0]  # actions: 0, 1 rotations; 2, 3 strafe right 2 / 8 m; 4, 5 left; 6, 7 forward
+    paths = [{"actions": [7, 7, 0, 2], "rhos": [1.0, 0.5, 0.5, 0.0, 1.0], "avoided": [False, True, False, False]},
+             {"actions": [3], "rhos": [1.0, 0.25], "avoided": [True]}]
+    b = width_behaviour(paths, mags)
+    assert b["magnitude"][8.0] == {"mean": pytest.approx((0.5 + 0.5 + 0.25) / 3), "sd": pytest.approx(np.std(
+        [0.5, 0.5, 0.25])), "steps": 3}
+    assert b["magnitude"][0.0]["mean"] == 0.0 and b["magnitude"][2.0]["mean"] == 1.0
+    assert b["avoided"][True]["mean"] == pytest.approx(0.375) and b["avoided"][False]["steps"] == 3
+    assert b["persistence"] == {1.0: [1], 0.5: [2], 0.25: [1], 0.0: [1]}

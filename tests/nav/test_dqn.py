@@ -129,8 +129,11 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     assert report["runs"]["run"]["test"] == json.loads((tmp_path / "run" / "test.json").read_text())["summary"]
     assert set(report["baselines"]) == {"random", "greedy"}
     for f in ("learning_curves.png", "success_energy.png", "success_per_level.png", "rho_map.png",
-              "rho_factors.png", "report.md"):
+              "rho_factors.png", "rho_behaviour.png", "report.md"):
         assert (tmp_path / "report" / f).stat().st_size > 0, f
+    assert report["headline"]["adaptive 1/0.5/0.25/0.125/0"]["success"]["seeds"] == 1
+    assert sum(v["steps"] for v in report["runs"]["run"]["width_behaviour"]["avoided"].values()) == sum(
+        len(p["actions"]) for p in json.loads((tmp_path / "run" / "test.json").read_text())["paths"])
     assert main(["report", "--preset", "tiny", "--runs", str(tmp_path / "nothing"), "--out",
                  str(tmp_path / "r2")]) == 2
 
