@@ -17,6 +17,9 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
   against the distance to the target, with the spread and the steps per bin;
 - ``rho_behaviour.png``: the width against whether the avoidance stopped its move and against
   the move's magnitude, and how long each width is kept (:func:`width_behaviour`);
+- ``path_union.png`` (two or more static policies): the test paths the union of the static
+  policies solves as they are added by descending width and greedily
+  (:func:`path_union_saturation`);
 - ``report.json`` and ``report.md``: the numbers behind them, and the paper's headline table
   (:func:`headline`): per policy the mean and spread over its seeds, each adaptive configuration
   against the largest static pipeline in percent beside the paper's five numbers.
@@ -343,6 +346,58 @@ def headline(runs: list[dict]) -> dict:
     return table
 
 
+def path_union_saturation(runs: list[dict]) -> dict:
+    """The paper's union-of-successful-paths analysis over the static policies: add them one at a
+    time, by descending width and greedily (each time the one that solves the most paths not yet
+    solved), and count the hold-out test paths the union solves after each.
+
+    Per seed the policies' runs of that seed are compared (a path is its world and index);
+    returns ``{"seeds": {seed: {"descending": [(policy, union size), ...], "greedy": [...]}},
+    "paths": test paths}``, or an empty dict with fewer than two static policies.
+    """
+    static = {name: m for name, m in _by_policy(runs).items() if m[0]["mode"] == "static"}
+    if len(static) < 2:
+        return {}
+    solved: dict[int, dict[str, set]] = {}
+    for name, members in static.items():
+        for r in members:
+            seed = int(r["config"].get("seed", 0))
+            solved.setdefault(seed, {})[name] = {(p.get("world"), p["path"]) for p in r["paths"] if p["success"]}
+    out = {"seeds": {}, "paths": len(next(iter(static.values()))[0]["paths"])}
+    for seed, sets in sorted(solved.items()):
+        if len(sets) < 2:
+            continue
+        order = sorted(sets, key=lambda n: -_policy_key(static[n][0])[1])
+        union, descending = set(), []
+        for name in order:
+            union |= sets[name]
+            descending.append((name, len(union)))
+        union, greedy, left = set(), [], dict(sets)
+        while left:
+            name = max(left, key=lambda n: (len(left[n] - union), -order.index(n)))  # ties: the wider
+            union |= left.pop(name)
+            greedy.append((name, len(union)))
+        out["seeds"][seed] = {"descending": descending, "greedy": greedy}
+    return out
+
+
+def _path_union_figure(union: dict) -> bytes:
+    from cadence_bullet.plotting import plt, png_bytes
+
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4), sharey=True)
+    for ax, key in zip(axes, ("descending", "greedy"), strict=True):
+        for seed, curves in union["seeds"].items():
+            names, sizes = zip(*curves[key], strict=True)
+            ax.plot(range(1, len(sizes) + 1), sizes, marker="o", label=f"seed {seed}: " + ", ".join(names))
+        ax.set_xlabel("static policies in the union")
+        ax.set_title(f"added by {'descending width' if key == 'descending' else 'greedy choice'}", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6)
+    axes[0].set_ylabel(f"test paths solved by any (of {union['paths']})")
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
 def _headline_md(table: dict) -> str:
     def cell(v: dict, scale: float = 1.0, digits: int = 1) -> str:
         return f"{v['mean'] * scale:.{digits}f} +- {v['sd'] * scale:.{digits}f}"
@@ -392,7 +447,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     report = {"runs": {r["name"]: {"label": r["label"], "test": r["summary"],
                                    "best_val_success": max((v["success_rate"] for v in r["validation"]), default=None)}
                        for r in runs},
-              "baselines": base, "headline": headline(runs)}
+              "baselines": base, "headline": headline(runs), "path_union": path_union_saturation(runs)}
     static = [r for r in runs if r["mode"] == "static"]
     if static:
         largest = max(static, key=lambda r: r["static_rho"])
@@ -415,7 +470,10 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
         world_dir = Path(json.loads((Path(cache) / "manifest.json").read_text())["world_dir"])
     except (OSError, KeyError, ValueError):
         pass
-    for name, data in _figures(runs, base, world_dir).items():
+    figures = _figures(runs, base, world_dir)
+    if report["path_union"]:
+        figures["path_union.png"] = _path_union_figure(report["path_union"])
+    for name, data in figures.items():
         atomic_write_bytes(out / name, data)
     atomic_write_json(out / "report.json", report)
     atomic_write_bytes(out / "report.md", (_table(runs, base) + "\n" + _headline_md(report["headline"])).encode())

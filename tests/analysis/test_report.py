@@ -72,3 +72,20 @@ def test_width_behaviour_pairs_each_width_with_the_move_it_came_with():
     assert b["magnitude"][0.0]["mean"] == 0.0 and b["magnitude"][2.0]["mean"] == 1.0
     assert b["avoided"][True]["mean"] == pytest.approx(0.375) and b["avoided"][False]["steps"] == 3
     assert b["persistence"] == {1.0: [1], 0.5: [2], 0.25: [1], 0.0: [1]}
+
+
+def test_path_union_adds_static_policies_by_width_and_greedily():
+    from cadence_bullet.analysis.report import path_union_saturation
+
+    def static(rho: float, solved: set, seed: int = 0) -> dict:
+        paths = [{"world": "w", "path": i, "success": i in solved} for i in range(10)]
+        return {"name": f"s{rho:g}", "mode": "static", "config": {"static_rho": rho, "seed": seed}, "paths": paths,
+                "summary": {}}
+
+    runs = [static(1.0, {0, 1, 2}), static(0.5, {0, 1}), static(0.25, {3, 4, 5, 6}), static(1.0, {9}, seed=1)]
+    union = path_union_saturation(runs)
+    assert list(union["seeds"]) == [0] and union["paths"] == 10  # seed 1 has one static policy only
+    curves = union["seeds"][0]
+    assert curves["descending"] == [("static rho 1", 3), ("static rho 0.5", 3), ("static rho 0.25", 7)]
+    assert curves["greedy"] == [("static rho 0.25", 4), ("static rho 1", 7), ("static rho 0.5", 7)]
+    assert path_union_saturation(runs[:1]) == {}
