@@ -30,7 +30,16 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 
 install: $(STAMP)
 
+# what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
+DEMO_MINUTES_quick := about 57 minutes
+DEMO_MINUTES_tiny := about 1 minute
+DEMO_MINUTES_paper := many hours (the paper preset has never run end to end)
+
 demo: $(STAMP)
+	@echo "make demo PRESET=$(PRESET): world $(WORLD), RGB-D data set, cache, episode sets, the slimmable depth"
+	@echo "  network, its evaluation, predictions and experiments, the energy benchmark, three navigation"
+	@echo "  policies (ground truth, static rho 1, adaptive I; seed 0), one flown live, the report:"
+	@echo "  $(or $(DEMO_MINUTES_$(PRESET)),an unknown time) on 2 cores; every finished stage is skipped"
 	$(PY) scripts/generate_world.py --preset $(PRESET) --seed $(SEED) --out $(WORLD)
 	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out $(DATASET) --workers 2
 	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out $(CACHE) --workers 2
