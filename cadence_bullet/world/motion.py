@@ -161,4 +161,5 @@ def _move_geometry(n: int, steps: tuple[int, ...]):
     run_index = (mh * n + ix) * n + iy
     offset = np.array(HEADING_STEP)[mh]  # (m, S, 2)
     delta = (offset[..., 0] * n + offset[..., 1]) * 4
-    return rotations, state + h, run_index, np.array(steps[2:])[:, None], delta
+    i32 = lambda a: a.astype(np.int32)  # noqa: E731  (half the memory: 15 x 921,600 entries on the paper preset)
+    return (i32(rotations), i32(state + h), i32(run_index), np.array(steps[2:], np.int32)[:, None], i32(delta))
