@@ -65,19 +65,17 @@ def _baselines(run: dict, cfg: Preset) -> dict:
 
 
 def _rho_stats(paths: list[dict]) -> dict:
-    """Per perceived step: the width, the cell, the FIFO's mean depth and the distance to target."""
-    rho, x, y, depth, dist = [], [], [], [], []
+    """Per choice of a width: the width, the FIFO's mean depth and the distance to the target."""
+    rho, depth, dist = [], [], []
     for r in paths:
         tx, ty = r["target"]
         # rhos[t] is the width of observation t; fifo_depth_m[t] is what the policy saw when choosing rhos[t + 1]
         for t in range(len(r["actions"])):
             px, py = r["trajectory"][t]
             rho.append(r["rhos"][t + 1])
-            x.append(px)
-            y.append(py)
             depth.append(np.nan if r["fifo_depth_m"][t] is None else r["fifo_depth_m"][t])
             dist.append(float(np.hypot(tx - px, ty - py)))
-    return {k: np.asarray(v, float) for k, v in (("rho", rho), ("x", x), ("y", y), ("depth", depth), ("dist", dist))}
+    return {k: np.asarray(v, float) for k, v in (("rho", rho), ("depth", depth), ("dist", dist))}
 
 
 def perceived_width_grid(paths: list[dict], n: int, size_m: float, moving_left: bool = False) -> np.ndarray:
