@@ -64,9 +64,9 @@ def test_with_everything_seen_the_expert_is_the_planner(tiny_world):
 
 
 def test_seen_map_flights_reach_every_goal_and_replan_on_what_they_see(tiny_world, tmp_path):
-    """On a finite map the optimistic planner with a memory always arrives (each replan rules out a
-    blocked step for good); on tiny every test path within the evaluation's time limit, never
-    shorter than A*, and somewhere its choice is not A*'s."""
+    """With its memory the optimistic planner replans only on a newly seen blocked step (finitely
+    many) and so arrives: on tiny every test path within the evaluation's time limit, never shorter
+    than A*, and somewhere its choice is not A*'s."""
     cfg = get_preset("tiny")
     make_paths(tiny_world, tmp_path / "paths", cfg, seed=0)
     motion, _ = world_motion(tiny_world, cfg.drone)
