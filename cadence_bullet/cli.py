@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from cadence_bullet import folders
+from cadence_bullet.config import EXPERTS
 from cadence_bullet.errors import CadenceError
 
 
@@ -513,7 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="which saved model: the best on validation (default), the warm start before RL, the last")
     ev2.add_argument("--world", type=Path, default=None,
                      help="fly another world of the run's preset (its cache and --paths) instead of the run's own")
-    ev2.add_argument("--expert-agreement", nargs="?", const="planner", default=None, choices=("planner", "seen_map"),
+    ev2.add_argument("--expert-agreement", nargs="?", const="planner", default=None, choices=EXPERTS,
                      help="also the share of the states along the expert's flights of the split where the policy's "
                           "greedy motion is optimal (an imitation's hold-out step accuracy); the expert: planner "
                           "(A* on the whole map, default) or seen_map (the map as far as the drone has seen it)")

@@ -21,7 +21,7 @@ import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from cadence_bullet.errors import ConfigError
 
@@ -31,6 +31,8 @@ SplitMode = Literal["random", "quadrant"]
 YawMode = Literal["continuous", "headings"]
 Algorithm = Literal["double_dqn", "dqn"]
 Expert = Literal["planner", "seen_map"]
+EXPERTS = get_args(Expert)
+"""Who can demonstrate and label the warm start (``warm_start.expert``)."""
 
 
 def _check(cond: bool, msg: str) -> None:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch as th
 
+from cadence_bullet.config import EXPERTS
 from cadence_bullet.data.planning import by_target
 from cadence_bullet.nav.dqn import supervised_logits
 from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
@@ -71,9 +72,6 @@ def _in_each_world(env: CadenceNavEnv, n_paths: int, seed: int, collect) -> list
 def _concatenated(parts: list[dict]) -> dict:
     """Dicts of arrays laid end to end, key by key."""
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-
-EXPERTS = ("planner", "seen_map")
 
 
 def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True,
