@@ -42,6 +42,8 @@ FLAG_KEYS: dict[str, dict[str, str]] = {
     "mde train": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
     "mde experiments": {"alpha": "mde.alpha", "rhos": "mde.rhos", "epochs": "mde.epochs"},
     "train": {"rhos": "nav.rhos", "timesteps": "dqn.total_timesteps", "world_seeds": "nav.world_seeds"},
+    "experiment": {"seeds": "experiment.seeds", "timesteps": "dqn.total_timesteps", "policies": "experiment.policies",
+                   "cpus_per_trial": "experiment.cpus_per_trial"},
 }
 # keys that follow from another flag's value
 DERIVED_KEYS = {"nav.rhos": lambda rhos: {"nav.initial_rho": max(rhos)}}  # start at the largest width
@@ -257,7 +259,8 @@ def cmd_mde_experiments(args: argparse.Namespace) -> int:
     cfg, seed = _config(args)
     dataset = args.dataset or folders.dataset(folders.world(cfg.name, seed))
     out = args.out or folders.mde_experiments(cfg.name)
-    run_experiments(dataset, out, cfg.mde, None, args.epochs_each, args.images_per_epoch, args.n_test, seed)
+    run_experiments(dataset, out, cfg.mde, None, args.epochs_each, args.images_per_epoch, args.n_test, seed,
+                    rhos_ii=cfg.experiment.rhos_ii)
     print((out / "finding.md").read_text().strip())
     print(f"wrote {out}/r2_curves.png, r2_table.md, depth_examples.png, results.json")
     return 0
@@ -368,6 +371,24 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
                            world=args.world, paths=args.paths, agreement=args.expert_agreement)
     print(json.dumps(summary, indent=1))
+    return 0
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from cadence_bullet.experiment.run import run_experiment
+
+    cfg, _ = _config(args)
+    if args.seed is not None:  # the data stages' seed (worlds, data set, paths)
+        from cadence_bullet.config import apply_overrides
+
+        cfg = apply_overrides(cfg, {"seed": args.seed})
+    log = (lambda m: None) if args.quiet else (lambda m: print(m, flush=True))
+    record = run_experiment(cfg, args.out, args.ray_address, use_ray=not args.no_ray, log=log)
+    for t in record["trials"]:
+        r = t["result"]
+        print(f"{t['policy']} seed {t['seed']}: test success {r['success_rate']:.3f}, "
+              f"{r['mean_energy_mJ']:.1f} mJ per path")
+    print(f"wrote {record['out']}/experiment.json and the report in {record['out']}/report")
     return 0
 
 
@@ -496,6 +517,21 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--threads", type=_count, default=2)
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_train, stage_key="train")
+
+    xp = sub.add_parser("experiment", help="the paper's whole study: data, depth networks, every policy and seed "
+                                           "(Ray Tune trials), the report; continues where it stopped")
+    _add_config_args(xp)
+    xp.add_argument("--seeds", type=_seeds, default=None, help="policy seeds, e.g. 0,1,2 (experiment.seeds)")
+    xp.add_argument("--policies", type=lambda t: [p for p in t.split(",") if p], default=None,
+                    help="families, e.g. ground_truth,adaptive_I (experiment.policies; default all)")
+    xp.add_argument("--timesteps", type=_count, default=None, help="environment steps per policy")
+    xp.add_argument("--cpus-per-trial", type=_finite, default=None, help="CPUs per trial (experiment.cpus_per_trial)")
+    xp.add_argument("--out", type=Path, default=None, help="default runs/experiment-PRESET")
+    xp.add_argument("--ray-address", default=None,
+                    help="a running Ray cluster (e.g. ray://HOST:10001 or auto); default: a local Ray instance")
+    xp.add_argument("--no-ray", action="store_true", help="run the trials one after another in this process")
+    xp.add_argument("--quiet", action="store_true")
+    xp.set_defaults(func=cmd_experiment, stage_key="experiment")
 
     rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
     _add_run_preset_args(rp)

@@ -535,6 +535,38 @@ class DQfDConfig:
         return self.demo_in_batch > 0 or self.dqfd_pretrain_steps > 0
 
 
+POLICY_FAMILIES = ("ground_truth", "static_networks", "slimmable_static", "adaptive_I", "adaptive_II")
+"""The paper's policies, by family (``cadence experiment``): the ground-truth-depth policy; the
+static pipelines with separately trained static networks of sizes alpha/8 ... alpha; the slimmable
+network held at each width of configuration I; the adaptive policies of configurations I and II."""
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """The paper's whole study for a preset (``cadence experiment``, cadence_bullet.experiment)."""
+
+    seeds: tuple[int, ...] = (0, 1, 2)
+    """Seeds of every policy (``--seeds`` overrides them)."""
+    policies: tuple[str, ...] = POLICY_FAMILIES
+    """Which families of :data:`POLICY_FAMILIES` the study trains."""
+    rhos_ii: tuple[float, ...] = (1.0, 1 / 32, 1 / 64)
+    """Widths of the slimmable configuration II (the paper's: 1, 1/32, 1/64); its adaptive policy
+    also chooses 0. At alpha 64 its narrowest layers keep one channel."""
+    cpus_per_trial: float = 1.0
+    """CPUs Ray reserves for each (policy, seed) trial; torch runs that many threads in it."""
+
+    def __post_init__(self) -> None:
+        _check(len(self.seeds) > 0 and all(int(s) == s and s >= 0 for s in self.seeds)
+               and len(set(self.seeds)) == len(self.seeds), f"experiment.seeds must be distinct seeds >= 0, "
+               f"got {list(self.seeds)}")
+        unknown = [p for p in self.policies if p not in POLICY_FAMILIES]
+        _check(len(self.policies) > 0 and not unknown,
+               f"experiment.policies: unknown {unknown} (known: {', '.join(POLICY_FAMILIES)})")
+        _check(len(self.rhos_ii) > 1 and max(self.rhos_ii) == 1 and all(0 < r <= 1 for r in self.rhos_ii),
+               "experiment.rhos_ii must include 1 and be in (0, 1]")
+        _check(self.cpus_per_trial > 0, "experiment.cpus_per_trial must be > 0")
+
+
 @dataclass(frozen=True)
 class Preset:
     """A whole configuration: one section per stage."""
@@ -557,6 +589,7 @@ class Preset:
     validation: ValidationConfig = field(default_factory=ValidationConfig)
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
     dqfd: DQfDConfig = field(default_factory=DQfDConfig)
+    experiment: ExperimentConfig = field(default_factory=ExperimentConfig)
 
     def __post_init__(self) -> None:
         for m in self.drone.move_magnitudes_m:
@@ -589,6 +622,8 @@ PRESETS: dict[str, Preset] = {
         validation=ValidationConfig(val_every_episodes=10, val_paths=5, patience=100),
         warm_start=WarmStartConfig(demo_paths=50, pretrain_epochs=2, dagger_rounds=1, dagger_paths=10, dagger_epochs=1),
         dqfd=DQfDConfig(dqfd_pretrain_steps=50),
+        # at alpha 16 the paper's 1/32 and 1/64 are sizes below the energy profile's smallest (1)
+        experiment=ExperimentConfig(seeds=(0,), rhos_ii=(1.0, 1 / 8, 1 / 16)),
     ),
     "quick": Preset(
         name="quick",

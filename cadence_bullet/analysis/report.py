@@ -37,6 +37,20 @@ from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 
 
+def _network(config: dict) -> dict | None:
+    """The depth network whose predictions a run saw, as its first cache records it (``alpha``,
+    ``rhos``); None for ground truth or where the cache is gone."""
+    sha = (config.get("inputs") or {}).get("predictions")
+    cache = config.get("cache")
+    cache = cache[0] if isinstance(cache, list) else cache
+    if sha is None or cache is None:
+        return None
+    try:
+        return json.loads((Path(cache) / "manifest.json").read_text())["predictions"][sha]
+    except (OSError, ValueError, KeyError):
+        return None
+
+
 def _load_run(run: Path) -> dict:
     try:
         config = json.loads((run / "config.json").read_text())
@@ -44,11 +58,9 @@ def _load_run(run: Path) -> dict:
     except FileNotFoundError as e:
         raise DatasetError(f"{e.filename}: missing (train the policy to the end first)") from None
     val = json.loads((run / "validation.json").read_text()) if (run / "validation.json").is_file() else []
-    mode = config["mode"]
-    label = {"ground_truth": "ground-truth depth", "static": f"static rho {config['static_rho']:g}",
-             "adaptive": "adaptive"}[mode]
-    return {"name": run.name, "label": label, "mode": mode, "static_rho": config["static_rho"], "config": config,
-            "validation": val, "summary": test["summary"], "paths": test["paths"]}
+    out = {"name": run.name, "mode": config["mode"], "static_rho": config["static_rho"], "config": config,
+           "network": _network(config), "validation": val, "summary": test["summary"], "paths": test["paths"]}
+    return {**out, "label": _policy_name(_policy_key(out))}
 
 
 def _baselines(run: dict, cfg: Preset) -> dict:
@@ -283,15 +295,31 @@ _MEASURES = ("success", "acquisitions", "latency", "power", "energy")
 
 
 def _policy_key(run: dict) -> tuple:
+    """(mode, static width, adaptive widths, the network's alpha where it is a static network of
+    one width, else 0): what makes two runs the same policy."""
     c = run["config"]
     rhos = tuple(c.get("preset", {}).get("nav", {}).get("rhos", ())) if run["mode"] == "adaptive" else ()
-    return run["mode"], float(c.get("static_rho") or 0.0) if run["mode"] == "static" else 0.0, rhos
+    net = run.get("network") or {}
+    static_net = int(net["alpha"]) if len(net.get("rhos", ())) == 1 else 0
+    return (run["mode"], float(c.get("static_rho") or 0.0) if run["mode"] == "static" else 0.0, rhos,
+            static_net if run["mode"] == "static" else 0)
 
 
 def _policy_name(key: tuple) -> str:
-    mode, rho, rhos = key
+    mode, rho, rhos, static_net = key
+    if mode == "static" and static_net:
+        return f"static network {static_net}"
     return {"ground_truth": "ground-truth depth", "static": f"static rho {rho:g}",
             "adaptive": "adaptive " + "/".join(f"{x:g}" for x in rhos)}[mode]
+
+
+def _static_size(run: dict) -> tuple[float, bool]:
+    """A static policy's network size alpha x rho (its width where the alpha is unknown), and
+    whether it is a separately trained static network: the sort key of "the largest static
+    pipeline" (at equal size the static network, the paper's static approach)."""
+    _, rho, _, static_net = _policy_key(run)
+    alpha = (run.get("network") or {}).get("alpha", 1)
+    return (float(static_net) if static_net else alpha * rho), bool(static_net)
 
 
 def _by_policy(runs: list[dict]) -> dict[str, list[dict]]:
@@ -312,7 +340,8 @@ def headline(runs: list[dict]) -> dict:
     (W while inferring: energy over latency, mJ / ms), ``energy`` (mJ of depth inference per
     path); each as ``{"mean", "sd", "seeds"}`` (population sd over the seeds). Each adaptive policy
     also gets ``vs_largest_static``: the percent change of each mean against the static policy
-    of the largest width (success also in points, ``success_points``), beside
+    of the largest network size (``against``; at equal size a separately trained static network
+    before the slimmable one held at rho 1; success also in points, ``success_points``), beside
     :data:`PAPER_HEADLINE`.
 
     Args:
@@ -329,18 +358,22 @@ def headline(runs: list[dict]) -> dict:
             per_seed["energy"].append(s["mean_energy_mJ"])
             per_seed["latency"].append(s["mean_latency_ms"] / acquired if acquired else 0.0)
             per_seed["power"].append(s["mean_energy_mJ"] / s["mean_latency_ms"] if s["mean_latency_ms"] else 0.0)
-        mode, rho, _ = _policy_key(members[0])
-        table[name] = {"mode": mode, "static_rho": rho, "runs": [r["name"] for r in members if "name" in r],
+        mode, rho, _, _ = _policy_key(members[0])
+        size, static_net = _static_size(members[0]) if mode == "static" else (0.0, False)
+        table[name] = {"mode": mode, "static_rho": rho, "size": size, "static_network": static_net,
+                       "runs": [r["name"] for r in members if "name" in r],
                        **{m: {"mean": float(np.mean(v)), "sd": float(np.std(v)), "seeds": len(v)}
                           for m, v in per_seed.items()}}
-    static = [v for v in table.values() if v["mode"] == "static"]
+    static = [n for n, v in table.items() if v["mode"] == "static"]
     if static:
-        largest = max(static, key=lambda v: v["static_rho"])
+        against = max(static, key=lambda n: (table[n]["size"], table[n]["static_network"]))
+        largest = table[against]
         for v in table.values():
             if v["mode"] == "adaptive":
                 v["vs_largest_static"] = {m: (100.0 * (v[m]["mean"] - largest[m]["mean"]) / largest[m]["mean"]
                                               if largest[m]["mean"] else None) for m in _MEASURES}
                 v["vs_largest_static"]["success_points"] = 100.0 * (v["success"]["mean"] - largest["success"]["mean"])
+                v["vs_largest_static"]["against"] = against
     return table
 
 
@@ -365,7 +398,7 @@ def path_union_saturation(runs: list[dict]) -> dict:
     for seed, sets in sorted(solved.items()):
         if len(sets) < 2:
             continue
-        order = sorted(sets, key=lambda n: -_policy_key(static[n][0])[1])
+        order = sorted(sets, key=lambda n: tuple(-x for x in _static_size(static[n][0])))
         union, descending = set(), []
         for name in order:
             union |= sets[name]
@@ -407,7 +440,9 @@ def _headline_md(table: dict) -> str:
                      f"{cell(v['latency'], digits=2)} | {cell(v['power'], digits=2)} | {cell(v['energy'], digits=0)} |")
     changes = [(name, v["vs_largest_static"]) for name, v in table.items() if "vs_largest_static" in v]
     if changes:
-        lines += ["", "| against the largest static pipeline | acquisitions | latency | power | energy | accuracy |",
+        against = changes[0][1]["against"]
+        lines += ["", f"| against the largest static pipeline ({against}) | acquisitions | latency | power | energy | "
+                  "accuracy |",
                   "|---|---|---|---|---|---|"]
         pct = lambda x: "n/a" if x is None else f"{x:+.1f} %"  # noqa: E731
         for name, c in changes:
@@ -448,7 +483,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
               "baselines": base, "headline": headline(runs), "path_union": path_union_saturation(runs)}
     static = [r for r in runs if r["mode"] == "static"]
     if static:
-        largest = max(static, key=lambda r: r["static_rho"])
+        largest = max(static, key=_static_size)
         for r in runs:
             if r["mode"] == "adaptive" and largest["summary"]["mean_energy_mJ"] > 0:
                 report["runs"][r["name"]]["energy_vs_largest_static"] = (

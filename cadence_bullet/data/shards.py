@@ -2,6 +2,9 @@
 
 A shard ``STEM`` is a set of ``STEM.NAME.npy`` files plus ``STEM.json`` holding their checksums;
 the sidecar is written last, so its presence with matching checksums means the shard is complete.
+Each job renders and writes one shard on its own, so where it runs changes no byte: inside
+:func:`job_executor` the jobs go to another executor (a Ray cluster's tasks,
+cadence_bullet.experiment.cluster) instead of the local pool.
 """
 
 from __future__ import annotations
@@ -15,7 +18,8 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -91,16 +95,38 @@ def _init_pool_worker(init: Callable, *initargs) -> None:
     init(*initargs)
 
 
+JobExecutor = Callable[[Callable, list, Callable, tuple], Iterator[int]]
+"""``executor(fn, jobs, init, initargs)`` yields ``fn(job)`` of every job in any order, each run
+in a process that ran ``init(*initargs)`` first."""
+
+_executor: list[JobExecutor] = []
+
+
+@contextmanager
+def job_executor(executor: JobExecutor):
+    """Inside the block, :func:`run_jobs` hands its jobs to ``executor`` instead of the local pool."""
+    _executor.append(executor)
+    try:
+        yield
+    finally:
+        _executor.pop()
+
+
 def run_jobs(fn: Callable, jobs: list, init: Callable, initargs: tuple, workers: int, progress: bool,
              total: int, done: int, desc: str, unit: str = "view") -> int:
     """Run ``fn(job) -> items`` over jobs, in ``workers`` spawned processes (each runs ``init``
-    first) or in this process; shows a progress bar; returns the number of items done."""
+    first), in this process, or with the executor of :func:`job_executor`; shows a progress bar;
+    returns the number of items done."""
     from tqdm import tqdm
 
     bar = tqdm(total=total, initial=done, unit=unit, desc=desc, disable=not progress)
     finished = 0
     try:
-        if workers <= 1 or len(jobs) <= 1:
+        if _executor and jobs:
+            for k in _executor[-1](fn, jobs, init, initargs):
+                finished += k
+                bar.update(k)
+        elif workers <= 1 or len(jobs) <= 1:
             if jobs:
                 init(*initargs)
             for job in jobs:

@@ -19,13 +19,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from cadence_bullet.config import MDEConfig
+from cadence_bullet.config import ExperimentConfig, MDEConfig
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 from cadence_bullet.perception.metrics import NEAR_RANGE_M
 from cadence_bullet.perception.train import evaluate, load_model, train_mde
 
-CONFIG_I = (1.0, 0.5, 0.25, 0.125)
-CONFIG_II = (1.0, 1 / 32, 1 / 64)
 REPORTED = ("r2", "r2_no_sky", "abs_rel", "rmse", "delta1", "near_abs_rel", "near_delta1", "near_m")
 """The metrics (perception.metrics.DepthMetrics) kept per width in results.json and the table."""
 
@@ -36,15 +34,17 @@ def static_sizes(alpha: int) -> tuple[int, ...]:
 
 
 def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,
-                    epochs: int, max_train_images: int, n_test: int, seed: int = 0, log=print) -> dict:
-    """``statics``: the static networks' alphas (None: :func:`static_sizes` of ``base.alpha``)."""
+                    epochs: int, max_train_images: int, n_test: int, seed: int = 0, log=print,
+                    rhos_ii: tuple[float, ...] = ExperimentConfig.rhos_ii) -> dict:
+    """``statics``: the static networks' alphas (None: :func:`static_sizes` of ``base.alpha``);
+    configuration I is ``base.rhos``, configuration II ``rhos_ii`` (``experiment.rhos_ii``)."""
     from cadence_bullet.data.dataset import RGBDDataset
 
     out = Path(out)
     statics = static_sizes(base.alpha) if statics is None else statics
     runs = {f"static-{a}": dataclasses.replace(base, alpha=a, rhos=(1.0,)) for a in statics}
-    runs["slim-I"] = dataclasses.replace(base, rhos=CONFIG_I)
-    runs["slim-II"] = dataclasses.replace(base, rhos=CONFIG_II)
+    runs["slim-I"] = base
+    runs["slim-II"] = dataclasses.replace(base, rhos=tuple(rhos_ii))
     test = RGBDDataset(dataset, "test")
     subset = torch.utils.data.Subset(test, np.linspace(0, len(test) - 1, min(n_test, len(test))).astype(int).tolist())
     results = {}

@@ -1,0 +1,150 @@
+"""Whether the paper's claims held here, and the study's page.
+
+:func:`paper_claims` turns the headline table (:func:`cadence_bullet.analysis.report.headline`),
+the path-union analysis and the depth networks' test metrics into one verdict per claim: the
+paper's number, ours, and whether it held. :func:`study_page` writes them with the report's
+tables and figures as ``claims.md`` and a self-contained ``index.html``.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+
+from cadence_bullet.analysis.report import PAPER_HEADLINE
+from cadence_bullet.fsutil import atomic_write_bytes
+
+_NAV_CLAIMS = (  # (measure, the claim, the sign that holds it)
+    ("energy", "CADENCE spends less depth-network energy per path than the largest static pipeline", -1),
+    ("success", "CADENCE navigates more accurately (test success) than the largest static pipeline", +1),
+    ("latency", "CADENCE's mean inference latency is lower", -1),
+    ("acquisitions", "CADENCE acquires fewer camera images per path", -1),
+    ("power", "CADENCE's mean power while inferring is lower", -1),
+)
+
+
+def _verdict(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("held" if ok else "did not hold")
+
+
+def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict]) -> list[dict]:
+    """One dict per claim: ``claim``, ``paper`` (its number or statement), ``here`` (ours, in
+    words with the numbers), ``verdict`` ('held', 'did not hold' or 'n/a' where the study lacks
+    the policies or networks to test it).
+
+    Args:
+        headline: the headline table (per policy; adaptive ones with ``vs_largest_static``).
+        path_union: :func:`cadence_bullet.analysis.report.path_union_saturation`'s result.
+        depth: per depth network (slim-I, slim-II, static-A) its ``metrics.json`` (``test`` by width).
+    """
+    claims = []
+    adaptive = {name: v for name, v in headline.items() if "vs_largest_static" in v}
+    for measure, claim, sign in _NAV_CLAIMS:
+        if not adaptive:
+            claims.append({"claim": claim, "paper": f"{PAPER_HEADLINE[measure]:+.2f} %", "here": "no adaptive and "
+                           "static policies to compare", "verdict": "n/a"})
+        for name, v in adaptive.items():
+            change = v["vs_largest_static"][measure]
+            extra = ""
+            if measure == "success":
+                sd = max(v["success"]["sd"], headline[v["vs_largest_static"]["against"]]["success"]["sd"])
+                points = v["vs_largest_static"]["success_points"]
+                extra = f" ({points:+.1f} points; the larger seed sd {100 * sd:.1f} points)"
+            claims.append({"claim": f"{claim} ({name} against {v['vs_largest_static']['against']})",
+                           "paper": f"{PAPER_HEADLINE[measure]:+.2f} %",
+                           "here": "n/a" if change is None else f"{change:+.1f} %{extra}",
+                           "verdict": _verdict(None if change is None else change * sign > 0)})
+    seeds = path_union.get("seeds", {}) if path_union else {}
+    gains = []
+    for curves in seeds.values():
+        greedy = curves["greedy"]
+        gains.append((greedy[0][1], greedy[-1][1]))
+    claims.append({"claim": "static networks of different sizes solve different paths: their union solves more "
+                            "than the best single static policy (the paper's motive for adapting)",
+                   "paper": "the union grows until alpha 32 (descending); greedy {256, 8, 4}",
+                   "here": "; ".join(f"best single {a}, union {b} of {path_union['paths']}" for a, b in gains)
+                           or "fewer than two static policies",
+                   "verdict": _verdict(all(b > a for a, b in gains) if gains else None)})
+    slim_i, slim_ii = depth.get("slim-I"), depth.get("slim-II")
+    static = {int(k.split("-")[1]): v for k, v in depth.items() if k.startswith("static-")}
+    if slim_i is not None and static:
+        alpha = max(static)
+        a, b = slim_i["test"]["1"], static[alpha]["test"]["1"]
+        claims.append({"claim": f"at its largest size the slimmable network is at least as accurate as a static "
+                                f"network of that size (alpha {alpha}, same training budget)",
+                       "paper": "slimmable networks beat static ones at their largest size (test R2)",
+                       "here": f"R2 {a['r2']:.4f} against {b['r2']:.4f}; AbsRel {a['abs_rel']:.3f} against "
+                               f"{b['abs_rel']:.3f}",
+                       "verdict": _verdict(a["r2"] >= b["r2"])})
+    if slim_i is not None and slim_ii is not None:
+        a, b = slim_i["test"]["1"], slim_ii["test"]["1"]
+        claims.append({"claim": "a wider width range (configuration II) costs accuracy at full width",
+                       "paper": "wider rho ranges and more rho values cost accuracy",
+                       "here": f"R2 at rho 1: configuration II {b['r2']:.4f}, I {a['r2']:.4f}; AbsRel "
+                               f"{b['abs_rel']:.3f} against {a['abs_rel']:.3f}",
+                       "verdict": _verdict(b["r2"] < a["r2"])})
+    return claims
+
+
+def claims_md(claims: list[dict]) -> str:
+    lines = ["| claim of the paper | the paper | here | verdict |", "|---|---|---|---|"]
+    lines += [f"| {c['claim']} | {c['paper']} | {c['here']} | {c['verdict']} |" for c in claims]
+    return "\n".join(lines) + "\n"
+
+
+def depth_md(depth: dict[str, dict]) -> str:
+    """Every depth network's test scores per width."""
+    lines = ["| network | size (alpha x rho) | R2 | R2 without sky | AbsRel | delta < 1.25 | near AbsRel |",
+             "|---|---|---|---|---|---|---|"]
+    for name, m in depth.items():
+        alpha = m.get("alpha")
+        for rho, s in sorted(m["test"].items(), key=lambda kv: -float(kv[0])):
+            size = f"{alpha * float(rho):g}" if alpha else rho
+            lines.append(f"| {name} | {size} | {s['r2']:.4f} | {s['r2_no_sky']:.3f} | {s['abs_rel']:.3f} | "
+                         f"{s['delta1']:.3f} | {s['near_abs_rel']:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def _md_to_html(text: str) -> str:
+    """The little markdown the reports use: headings, tables, paragraphs."""
+    out, table = [], []
+
+    def flush() -> None:
+        if table:
+            rows = [[html.escape(c.strip()) for c in r.strip().strip("|").split("|")] for r in table
+                    if not set(r.replace("|", "").strip()) <= {"-", ":"}]
+            out.append("<table><tr>" + "".join(f"<th>{c}</th>" for c in rows[0]) + "</tr>" + "".join(
+                "<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows[1:]) + "</table>")
+            table.clear()
+
+    for line in text.splitlines():
+        if line.startswith("|"):
+            table.append(line)
+            continue
+        flush()
+        if line.startswith("#"):
+            level = len(line) - len(line.lstrip("#"))
+            out.append(f"<h{level}>{html.escape(line.lstrip('#').strip())}</h{level}>")
+        elif line.strip():
+            out.append(f"<p>{html.escape(line)}</p>")
+    flush()
+    return "\n".join(out)
+
+
+def study_page(report_dir: str | Path, title: str, setup: str, claims: list[dict], depth: dict[str, dict]) -> None:
+    """Write ``claims.md`` and ``index.html`` (the set-up, the claims, the depth networks, the
+    navigation report's tables, every PNG of ``report_dir`` inline) into ``report_dir``."""
+    report_dir = Path(report_dir)
+    atomic_write_bytes(report_dir / "claims.md", claims_md(claims).encode())
+    nav = (report_dir / "report.md").read_text() if (report_dir / "report.md").is_file() else ""
+    body = "\n\n".join([f"# {title}", setup, "## The paper's claims here", claims_md(claims),
+                        "## Depth networks (test split)", depth_md(depth), "## Navigation (hold-out test paths)", nav])
+    figures = "".join(
+        f'<figure><img alt="{p.name}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
+        f"<figcaption>{p.name}</figcaption></figure>" for p in sorted(report_dir.glob("*.png")))
+    page = ("<!doctype html><html><head><meta charset='utf-8'><title>" + html.escape(title) + "</title><style>"
+            "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse;margin:1em 0}"
+            "td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}img{max-width:100%}</style></head><body>"
+            + _md_to_html(body) + "<h2>Figures</h2>" + figures + "</body></html>")
+    atomic_write_bytes(report_dir / "index.html", page.encode())

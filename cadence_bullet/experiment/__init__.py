@@ -1,0 +1,3 @@
+"""The paper's whole study for a preset as one command (``cadence experiment``): the data stages,
+the depth networks, every (policy, seed) as a Ray Tune trial, the report. :mod:`.plan` says what
+is trained, :mod:`.run` runs it, :mod:`.cluster` holds everything that touches Ray."""

@@ -1,0 +1,118 @@
+"""The paper's whole study as one command (cadence_bullet.experiment): the plan, the tiny study end
+to end on a local Ray instance and its resume, the data stages as Ray tasks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cadence_bullet.config import apply_overrides, get_preset
+from cadence_bullet.experiment.plan import plan_experiment
+
+
+def test_plan_has_every_policy_of_the_paper_once_per_seed():
+    cfg = apply_overrides(get_preset("tiny"), {"experiment": {"seeds": [0, 3]}})
+    plan = plan_experiment(cfg, "out")
+    assert [m.name for m in plan.models] == ["slim-I", "slim-II", "static-8", "static-16"]
+    assert plan.model("slim-II").mde.rhos == (1.0, 1 / 8, 1 / 16) and plan.model("static-8").mde.alpha == 8
+    assert all(plan.model(f"static-{a}").mde.rhos == (1.0,) for a in (8, 16))
+    names = [p.name for p in plan.policies]
+    assert names == ["ground-truth", "static-net-16", "static-net-8", "static-rho1", "static-rho0.5",
+                     "static-rho0.25", "static-rho0.125", "adaptive-I", "adaptive-II"]
+    adaptive_ii = plan.policies[-1]
+    assert adaptive_ii.model == "slim-II" and adaptive_ii.rhos == (1.0, 1 / 8, 1 / 16, 0.0)
+    assert adaptive_ii.preset(cfg).nav.rhos == adaptive_ii.rhos and adaptive_ii.preset(cfg).nav.initial_rho == 1.0
+    assert plan.policies[1].model == "static-16" and plan.policies[1].static_rho == 1.0
+    trials = plan.trials()
+    assert len(trials) == 2 * len(names) and {s for _, s in trials} == {0, 3}
+    assert len({plan.run_dir(p, s) for p, s in trials}) == len(trials)  # a folder per trial
+
+
+def test_plan_trains_only_the_networks_its_policies_see():
+    cfg = apply_overrides(get_preset("tiny"), {"experiment": {"policies": ["ground_truth", "adaptive_II"]}})
+    plan = plan_experiment(cfg, "out")
+    assert [m.name for m in plan.models] == ["slim-II"]
+    assert [p.name for p in plan.policies] == ["ground-truth", "adaptive-II"]
+    assert [m.name for m in plan_experiment(apply_overrides(cfg, {"experiment": {"policies": ["ground_truth"]}}))
+            .models] == []
+
+
+def test_unknown_policy_family_is_one_error_line(capsys):
+    from cadence_bullet.cli import main
+
+    assert main(["experiment", "--preset", "tiny", "--policies", "static,adaptive_I", "--no-ray"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "experiment.policies: unknown ['static']" in err[0]
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    from cadence_bullet.experiment.cluster import start_ray
+
+    ray = start_ray(num_cpus=2)
+    yield ray
+    ray.shutdown()
+
+
+@pytest.mark.slow
+def test_data_stage_jobs_as_ray_tasks_write_the_same_bytes(tmp_path, tiny_world, tiny_cfg, local_ray):
+    from cadence_bullet.data.cache import build_cache
+    from cadence_bullet.data.collect import collect_rgbd
+    from cadence_bullet.data.shards import job_executor
+    from cadence_bullet.experiment.cluster import ray_job_executor
+
+    cfg = apply_overrides(tiny_cfg, {"collect": {"workers": 1}, "cache": {"workers": 1}})
+    collect_rgbd(tiny_world, tmp_path / "local" / "data", cfg, 7, progress=False)
+    build_cache(tiny_world, tmp_path / "local" / "cache", cfg, progress=False)
+    with job_executor(ray_job_executor()):
+        collect_rgbd(tiny_world, tmp_path / "ray" / "data", cfg, 7, progress=False)
+        build_cache(tiny_world, tmp_path / "ray" / "cache", cfg, progress=False)
+    local = {p.relative_to(tmp_path / "local"): p.read_bytes() for p in (tmp_path / "local").rglob("*.npy")}
+    on_ray = {p.relative_to(tmp_path / "ray"): p.read_bytes() for p in (tmp_path / "ray").rglob("*.npy")}
+    assert len(local) > 4 and local.keys() == on_ray.keys()
+    assert all(local[k] == on_ray[k] for k in local)
+
+
+@pytest.mark.slow
+def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypatch, tiny_cfg, local_ray):
+    """Every family, one seed, fewer RL steps (the families' wiring is what is tested, not their
+    learning); a second call trains nothing again and writes the same report numbers."""
+    from cadence_bullet.experiment.run import run_experiment
+
+    monkeypatch.chdir(tmp_path)  # the data stages' default folders (worlds/, caches/, ...) go here
+    cfg = apply_overrides(tiny_cfg, {"dqn": {"total_timesteps": 200}, "dqfd": {"dqfd_pretrain_steps": 10}})
+    lines = []
+    record = run_experiment(cfg, "runs/experiment-tiny", log=lines.append)
+    plan = plan_experiment(cfg, "runs/experiment-tiny")
+    assert len(record["trials"]) == len(plan.policies) == 9
+    assert all(t["error"] is None and 0.0 <= t["result"]["success_rate"] <= 1.0 for t in record["trials"])
+    for p, s in plan.trials():
+        run = plan.run_dir(p, s)
+        config = json.loads((run / "config.json").read_text())
+        assert config["mode"] == p.mode and config["static_rho"] == p.static_rho
+        if p.model is not None:  # each policy sees its own network's predictions
+            assert config["inputs"]["predictions"] == record["models"][p.model]["predictions"]
+        assert not (run / "replay_buffer.pkl").exists()
+    assert "adaptive-II" in plan.run_dir(plan.policies[-1], 0).name
+    report = json.loads(Path("runs/experiment-tiny/report/report.json").read_text())
+    table = report["headline"]
+    assert {"static network 16", "static network 8", "static rho 0.125", "adaptive 1/0.5/0.25/0.125/0",
+            "adaptive 1/0.125/0.0625/0"} <= set(table)
+    # the largest static pipeline: size 16, the separately trained network before the slimmable at rho 1
+    assert table["adaptive 1/0.125/0.0625/0"]["vs_largest_static"]["against"] == "static network 16"
+    assert table["static network 8"]["size"] == 8 and table["static rho 0.5"]["size"] == 8
+    # static networks of sizes 16 and 8 spend the profile's energy of their own size per acquisition
+    e16, e8 = (table[f"static network {a}"]["energy"]["mean"] / table[f"static network {a}"]["acquisitions"]["mean"]
+               for a in (16, 8))
+    assert e16 > e8 > 0
+    latest = json.loads(Path("caches/tiny-7/manifest.json").read_text())["latest_predictions"]
+    assert latest == record["models"]["slim-I"]["predictions"]  # the default network stays the latest
+
+    tests_before = {p: p.stat().st_mtime_ns for p in Path("runs/experiment-tiny/policies").glob("*/test.json")}
+    again = run_experiment(cfg, "runs/experiment-tiny", log=lines.append)
+    assert {p: p.stat().st_mtime_ns for p in tests_before} == tests_before  # nothing trained or tested again
+    assert [t["result"]["success_rate"] for t in again["trials"]] == [t["result"]["success_rate"]
+                                                                       for t in record["trials"]]
+    assert json.loads(Path("runs/experiment-tiny/report/report.json").read_text())["headline"] == table
