@@ -116,3 +116,34 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     assert [t["result"]["success_rate"] for t in again["trials"]] == [t["result"]["success_rate"]
                                                                        for t in record["trials"]]
     assert json.loads(Path("runs/experiment-tiny/report/report.json").read_text())["headline"] == table
+
+
+def test_ray_that_cannot_start_is_one_line_that_says_how_to_run_locally(monkeypatch):
+    from cadence_bullet.errors import CadenceError
+    from cadence_bullet.experiment.cluster import import_ray, start_ray
+
+    ray = import_ray()
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+
+    def refuse(**kwargs):
+        raise ConnectionError("Could not find any running Ray instance.\nmore detail")
+
+    monkeypatch.setattr(ray, "init", refuse)
+    with pytest.raises(CadenceError) as e:
+        start_ray("10.0.0.1:6379")
+    assert str(e.value) == ("could not start the Ray cluster at 10.0.0.1:6379 (Could not find any running Ray "
+                            "instance.); run the study in this process with --no-ray")
+
+
+@pytest.mark.slow
+def test_study_without_ray_runs_its_trials_in_this_process(tmp_path, monkeypatch, tiny_cfg):
+    from cadence_bullet.experiment.run import run_experiment
+
+    monkeypatch.chdir(tmp_path)
+    cfg = apply_overrides(tiny_cfg, {"dqn": {"total_timesteps": 100}, "dqfd": {"dqfd_pretrain_steps": 5},
+                                     "experiment": {"policies": ["ground_truth"]}})
+    record = run_experiment(cfg, "study", use_ray=False, log=lambda m: None)
+    assert record["ray"] is None and record["models"] == {} and len(record["trials"]) == 1
+    assert Path("study/policies/ground-truth-s0/test.json").is_file()
+    assert Path("study/report/index.html").read_text().count("data:image/png;base64,") >= 3
+    assert "| claim of the paper |" in Path("study/report/claims.md").read_text()

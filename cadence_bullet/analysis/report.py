@@ -69,7 +69,12 @@ def _baselines(run: dict, cfg: Preset) -> dict:
 
     c = run["config"]
     model = (c.get("inputs") or {}).get("predictions")
-    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static", static_rho=1.0, model=model)
+    cache = c["cache"][0] if isinstance(c["cache"], list) else c["cache"]
+    predicted = model is not None or json.loads((Path(cache) / "manifest.json").read_text()).get("latest_predictions")
+    # priced as the static pipeline at rho 1; where no network was ever predicted (a study of
+    # ground-truth policies alone) on ground truth, at no depth energy
+    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static" if predicted else "ground_truth", static_rho=1.0,
+                        model=model)
     out = {}
     for name, policy in (("random", RandomPolicy(env, seed=0)), ("greedy", GreedyPolicy(env))):
         out[name] = evaluate_policy(policy, env, "test")[0]
