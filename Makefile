@@ -15,7 +15,13 @@ DATASET := $(call folder,dataset)
 CACHE := $(call folder,cache)
 PATHS := $(call folder,paths)
 RUNS := $(call folder,runs)
-MODEL := $(RUNS)/mde-slim-I
+# the depth network: the committed one where the preset has one (models/quick-7/mde-slim-I, what the
+# quick recipe trains in 19 minutes), else trained here; TRAIN_MDE=1 trains it anew and also runs the
+# paper's static-vs-slimmable experiments (about 8 more minutes)
+COMMITTED_MODEL := models/$(notdir $(WORLD))/mde-slim-I
+TRAIN_MDE ?= $(if $(wildcard $(COMMITTED_MODEL)/best.safetensors),,1)
+MODEL := $(if $(TRAIN_MDE),$(RUNS)/mde-slim-I,$(COMMITTED_MODEL))
+MDE_TRAINED_WORDS := trained, evaluated, the paper's static-vs-slimmable experiments
 # environment steps per navigation policy; empty: the preset's dqn.total_timesteps
 NAV_STEPS ?=
 TIMESTEPS := $(if $(NAV_STEPS),--timesteps $(NAV_STEPS),)
@@ -31,23 +37,25 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 install: $(STAMP)
 
 # what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
-DEMO_MINUTES_quick := about 57 minutes
+DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 57 minutes,about 30 minutes (TRAIN_MDE=1: about 57))
 DEMO_MINUTES_tiny := about 1 minute
 DEMO_MINUTES_paper := many hours (the paper preset has never run end to end)
 
 demo: $(STAMP)
 	@echo "make demo PRESET=$(PRESET): world $(WORLD), RGB-D data set, cache, episode sets, the slimmable depth"
-	@echo "  network, its evaluation, predictions and experiments, the energy benchmark, three navigation"
+	@echo "  network ($(if $(TRAIN_MDE),$(MDE_TRAINED_WORDS),the committed $(MODEL))), its predictions,"
+	@echo "  the energy benchmark, three navigation"
 	@echo "  policies (ground truth, static rho 1, adaptive I; seed 0), one flown live, the report:"
 	@echo "  $(or $(DEMO_MINUTES_$(PRESET)),an unknown time) on 2 cores; every finished stage is skipped"
 	$(PY) scripts/generate_world.py --preset $(PRESET) --seed $(SEED) --out $(WORLD)
 	$(PY) scripts/collect_rgbd.py --preset $(PRESET) --world $(WORLD) --out $(DATASET) --workers 2
 	$(PY) scripts/build_cache.py --preset $(PRESET) --world $(WORLD) --out $(CACHE) --workers 2
 	$(PY) scripts/make_paths.py --preset $(PRESET) --world $(WORLD) --out $(PATHS)
-	$(PY) scripts/train_mde.py --preset $(PRESET) --dataset $(DATASET) --out $(MODEL)
-	$(VENV)/bin/cadence mde eval --model $(MODEL)
+	$(if $(TRAIN_MDE),$(PY) scripts/train_mde.py --preset $(PRESET) --dataset $(DATASET) --out $(MODEL))
+	$(if $(TRAIN_MDE),$(VENV)/bin/cadence mde eval --model $(MODEL))
 	$(VENV)/bin/cadence mde predict --cache $(CACHE) --model $(MODEL)
-	$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset $(DATASET) --out $(call folder,mde-experiments)
+	$(if $(TRAIN_MDE),$(VENV)/bin/cadence mde experiments --preset $(PRESET) --dataset $(DATASET) \
+		--out $(call folder,mde-experiments))
 	$(PY) scripts/benchmark_mde.py --alpha 256 --rhos 1,0.5,0.25,0.125,1/32,1/64 --out runs/energy/local-cpu.json
 	$(PY) scripts/train_dqn.py --preset $(PRESET) --world $(WORLD) --mode ground_truth --seed 0 \
 		$(TIMESTEPS) --out $(RUNS)/ground-truth-s0
@@ -59,7 +67,7 @@ demo: $(STAMP)
 	$(PY) scripts/nav_report.py --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
 		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
 	@echo "demo done: $(WORLD)/map.png, $(DATASET)/preview.png, $(CACHE), $(PATHS),"
-	@echo "           $(MODEL)/metrics.json, $(call folder,mde-experiments)/, runs/energy/local-cpu.md,"
+	@echo "           $(MODEL)/metrics.json, $(if $(TRAIN_MDE),$(call folder,mde-experiments)/,) runs/energy/local-cpu.md,"
 	@echo "           $(RUNS)/*/test.json, $(RUNS)/adaptive-I-s0/eval_test_live.json, $(RUNS)/report/"
 
 # the numerics-sensitive tests run a second time on ATen's portable kernels (no AVX2/AVX-512), as

@@ -89,3 +89,46 @@ def test_path_union_adds_static_policies_by_width_and_greedily():
     assert curves["descending"] == [("static rho 1", 3), ("static rho 0.5", 3), ("static rho 0.25", 7)]
     assert curves["greedy"] == [("static rho 0.25", 4), ("static rho 1", 7), ("static rho 0.5", 7)]
     assert path_union_saturation(runs[:1]) == {}
+
+
+def test_static_networks_are_their_own_policies_and_the_largest_one_is_compared_with():
+    from cadence_bullet.analysis.report import path_union_saturation
+
+    slim = {"alpha": 64, "rhos": [1.0, 0.5, 0.25, 0.125]}
+    runs = [{**_run("static", 0, 0.30, 50, 500, 9_000), "network": {"alpha": 64, "rhos": [1.0]}},
+            {**_run("static", 0, 0.20, 50, 300, 4_000), "network": {"alpha": 32, "rhos": [1.0]}},
+            {**_run("static", 0, 0.35, 50, 500, 9_000), "network": slim},
+            {**_run("static", 0, 0.25, 50, 300, 4_000, static_rho=0.5), "network": slim},
+            {**_run("adaptive", 0, 0.33, 40, 200, 2_000), "network": slim}]
+    table = headline(runs)
+    assert list(table) == ["static network 64", "static network 32", "static rho 1", "static rho 0.5",
+                           "adaptive 1/0.5/0"]
+    assert [table[n]["size"] for n in list(table)[:4]] == [64, 32, 64, 32]
+    # at equal size the separately trained network is the paper's static pipeline, not the slimmable at rho 1
+    change = table["adaptive 1/0.5/0"]["vs_largest_static"]
+    assert change["against"] == "static network 64" and change["success_points"] == pytest.approx(3.0)
+    for r, solved in zip(runs[:4], ({0}, {1}, {2}, {3}), strict=True):
+        r["paths"] = [{"world": "w", "path": i, "success": i in solved} for i in range(5)]
+    descending = path_union_saturation(runs)["seeds"][0]["descending"]
+    assert [n for n, _ in descending] == ["static network 64", "static rho 1", "static network 32", "static rho 0.5"]
+
+
+def test_each_claim_of_the_paper_gets_a_verdict_from_the_numbers():
+    from cadence_bullet.analysis.claims import claims_md, paper_claims
+
+    runs = [_run("static", 0, 0.40, 50, 500, 10_000), _run("adaptive", 0, 0.38, 40, 200, 2_000)]
+    union = {"paths": 10, "seeds": {0: {"greedy": [("a", 4), ("b", 6)], "descending": []}}}
+    depth = {"slim-I": {"test": {"1": {"r2": 0.95, "abs_rel": 0.2}}},
+             "slim-II": {"test": {"1": {"r2": 0.96, "abs_rel": 0.19}}},
+             "static-64": {"test": {"1": {"r2": 0.94, "abs_rel": 0.21}}}}
+    claims = {c["claim"].split(" (")[0]: c for c in paper_claims(headline(runs), union, depth)}
+    verdict = {k: c["verdict"] for k, c in claims.items()}
+    energy = "CADENCE spends less depth-network energy per path than the largest static pipeline"
+    assert verdict[energy] == "held" and claims[energy]["here"] == "-80.0 %"
+    assert verdict["CADENCE navigates more accurately"] == "did not hold"  # 0.38 against 0.40
+    assert verdict["CADENCE acquires fewer camera images per path"] == "held"
+    assert sum(v == "held" for v in verdict.values()) == 6  # + latency, power, the union (4 -> 6), slim >= static
+    assert verdict["a wider width range"] == "did not hold"  # configuration II scored higher
+    assert "best single 4, union 6 of 10" in claims_md(list(claims.values()))
+    no_static = paper_claims(headline(runs[1:]), {}, {})
+    assert {c["verdict"] for c in no_static} == {"n/a"}
