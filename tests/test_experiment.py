@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from cadence_bullet.config import apply_overrides, get_preset
+from cadence_bullet.config import MDEConfig, apply_overrides, get_preset
 from cadence_bullet.experiment.plan import plan_experiment
 
 
@@ -58,20 +58,30 @@ def local_ray():
 
 @pytest.mark.slow
 def test_data_stage_jobs_as_ray_tasks_write_the_same_bytes(tmp_path, tiny_world, tiny_cfg, local_ray):
+    """Collection, cache and predictions: each job writes its own shard wherever it runs."""
     from cadence_bullet.data.cache import build_cache
     from cadence_bullet.data.collect import collect_rgbd
     from cadence_bullet.data.shards import job_executor
     from cadence_bullet.experiment.cluster import ray_job_executor
+    from cadence_bullet.perception.predict import predict_into_cache
+    from cadence_bullet.perception.train import train_mde
 
     cfg = apply_overrides(tiny_cfg, {"collect": {"workers": 1}, "cache": {"workers": 1}})
     collect_rgbd(tiny_world, tmp_path / "local" / "data", cfg, 7, progress=False)
     build_cache(tiny_world, tmp_path / "local" / "cache", cfg, progress=False)
+    model = tmp_path / "model"
+    train_mde(tmp_path / "local" / "data", model, MDEConfig(alpha=8, epochs=1, batch_size=8, bn_calibration_images=0),
+              progress=False, log=lambda m: None)
+    predict_into_cache(tmp_path / "local" / "cache", model, progress=False)
     with job_executor(ray_job_executor()):
         collect_rgbd(tiny_world, tmp_path / "ray" / "data", cfg, 7, progress=False)
         build_cache(tiny_world, tmp_path / "ray" / "cache", cfg, progress=False)
+        predict_into_cache(tmp_path / "ray" / "cache", model, progress=False)
     local = {p.relative_to(tmp_path / "local"): p.read_bytes() for p in (tmp_path / "local").rglob("*.npy")}
     on_ray = {p.relative_to(tmp_path / "ray"): p.read_bytes() for p in (tmp_path / "ray").rglob("*.npy")}
     assert len(local) > 4 and local.keys() == on_ray.keys()
+    chunks = len(list((tmp_path / "local" / "cache").glob("chunks/*.rgb.npy")))
+    assert sum(".pred-" in k.name for k in local) == 4 * chunks  # four widths per chunk
     assert all(local[k] == on_ray[k] for k in local)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from cadence_bullet.data.cache import Cache, chunk_name
-from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files
+from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files, run_jobs
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
 from cadence_bullet.perception.train import load_model, model_checksum, model_spec
 from cadence_bullet.world.grid import depth_to_cm
@@ -43,31 +43,46 @@ def _complete(side: Path, chunk_dir: Path, k: int, names: list[str]) -> bool:
         return False
 
 
-def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: bool = True) -> dict:
-    """Write every width's predictions for every chunk; returns the manifest's predictions entry."""
-    from tqdm import tqdm
+_worker: dict = {}
 
+
+def _init_worker(model_dir: str, threads: int) -> None:
+    torch.set_num_threads(threads)
+    _worker["net"] = load_model(model_dir)
+
+
+def _predict_chunk(job: tuple[int, str, str, list[str]]) -> int:
+    """Every width's predictions of one chunk, then its sidecar (written last: the chunk is done)."""
+    k, cache_dir, model_sha, names = job
+    net, cache = _worker["net"], Cache(cache_dir)
+    chunk_dir = cache.folder / "chunks"
+    rgb = cache.read_chunk("rgb", k)
+    sums = {}
+    for n, r in zip(names, net.rhos, strict=True):
+        # arrays sit beside the chunk's rgb and depth so that Cache.array(name) finds them
+        data = npy_bytes(predict_views(net, rgb, r))
+        atomic_write_bytes(chunk_dir / f"{chunk_name(k)}.{n}.npy", data)
+        sums[n] = sha256_bytes(data)
+    atomic_write_json(chunk_dir / f"{chunk_name(k)}.model-{model_sha}.json", {"count": len(rgb), "sha256": sums})
+    return 1
+
+
+def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: bool = True) -> dict:
+    """Write every width's predictions for every chunk not done yet (a job per chunk, run like the
+    cache's own: in this process, or as Ray tasks inside ``data.shards.job_executor``); returns
+    the manifest's predictions entry."""
     cache = Cache(cache_dir)
-    net = load_model(model_dir)
     model_sha = model_checksum(model_dir)
-    names = [pred_array(model_sha, r) for r in net.rhos]
+    spec = model_spec(model_dir)
+    names = [pred_array(model_sha, r) for r in load_model(model_dir).rhos]  # in the network's order of widths
     chunk_dir = cache.folder / "chunks"
     remove_stale_temp_files(chunk_dir)
-    done = 0
-    rgb = cache.array("rgb")
-    for k, entry in enumerate(tqdm(cache.manifest["chunks"], desc="predict", unit="chunk", disable=not progress)):
-        side = chunk_dir / f"{chunk_name(k)}.model-{model_sha}.json"
-        if _complete(side, chunk_dir, k, names):
-            continue
-        sums = {}
-        for n, r in zip(names, net.rhos, strict=True):
-            # arrays sit beside the chunk's rgb and depth so that Cache.array(name) finds them
-            data = npy_bytes(predict_views(net, np.asarray(rgb[k]), r))
-            atomic_write_bytes(chunk_dir / f"{chunk_name(k)}.{n}.npy", data)
-            sums[n] = sha256_bytes(data)
-        atomic_write_json(side, {"count": entry["count"], "sha256": sums})  # written last: the chunk is done
-        done += 1
-    spec = model_spec(model_dir)
+    todo = [k for k in range(len(cache.manifest["chunks"]))
+            if not _complete(chunk_dir / f"{chunk_name(k)}.model-{model_sha}.json", chunk_dir, k, names)]
+    jobs = [(k, str(cache.folder.resolve()), model_sha, names) for k in todo]
+    done = run_jobs(_predict_chunk, jobs, _init_worker, (str(Path(model_dir).resolve()), torch.get_num_threads()),
+                    1, progress, total=len(cache.manifest["chunks"]), done=len(cache.manifest["chunks"]) - len(todo),
+                    desc="predict", unit="chunk")
     info = {"model": str(Path(model_dir).resolve()), "model_sha256_16": model_sha, "rhos": list(spec.rhos),
             "arrays": names, "alpha": spec.alpha, "unit": "cm"}
     cache.register_predictions(model_sha, info)
