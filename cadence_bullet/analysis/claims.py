@@ -132,14 +132,17 @@ def _md_to_html(text: str) -> str:
     return "\n".join(out)
 
 
-def study_page(report_dir: str | Path, title: str, setup: str, claims: list[dict], depth: dict[str, dict]) -> None:
+def study_page(report_dir: str | Path, title: str, setup: str, claims: list[dict], depth: dict[str, dict],
+               sections: list[tuple[str, str]] = ()) -> None:
     """Write ``claims.md`` and ``index.html`` (the set-up, the claims, the depth networks, the
-    navigation report's tables, every PNG of ``report_dir`` inline) into ``report_dir``."""
+    navigation report's tables, ``sections`` (title, markdown), every PNG of ``report_dir``
+    inline) into ``report_dir``."""
     report_dir = Path(report_dir)
     atomic_write_bytes(report_dir / "claims.md", claims_md(claims).encode())
     nav = (report_dir / "report.md").read_text() if (report_dir / "report.md").is_file() else ""
     body = "\n\n".join([f"# {title}", setup, "## The paper's claims here", claims_md(claims),
-                        "## Depth networks (test split)", depth_md(depth), "## Navigation (hold-out test paths)", nav])
+                        "## Depth networks (test split)", depth_md(depth), "## Navigation (hold-out test paths)", nav]
+                       + [f"## {t}\n\n{md}" for t, md in sections])
     figures = "".join(
         f'<figure><img alt="{p.name}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
         f"<figcaption>{p.name}</figcaption></figure>" for p in sorted(report_dir.glob("*.png")))

@@ -60,6 +60,15 @@ class EnergyProfile:
                              f"{self.device!r} table [{lo:g}, {hi:g}]")
         return Cost(*(self._interp(getattr(self, f), size) for f in _FIELDS), acquired=True)
 
+    def table_md(self) -> str:
+        """The profile as the paper's Table I: one row per network size."""
+        fmt = lambda v, d: "n/a" if v is None else f"{v:.{d}f}"  # noqa: E731
+        lines = [f"{self.device} ({self.source})", "",
+                 "| size (alpha x rho) | power [mW] | latency [ms] | energy [mJ] |", "|---|---|---|---|"]
+        lines += [f"| {s:g} | {fmt(p, 0)} | {fmt(t, 2)} | {fmt(e, 1)} |"
+                  for s, p, t, e in zip(self.sizes, self.power_mW, self.latency_ms, self.energy_mJ, strict=True)]
+        return "\n".join(lines) + "\n"
+
     def _interp(self, values: tuple, size: float):
         if values[0] is None:
             return None

@@ -146,6 +146,31 @@ def run_experiment(cfg: Preset, out: str | Path | None = None, ray_address: str 
         return _run(plan, ray, ray_address, log)
 
 
+def _depth_figures(plan: Plan, depth: dict[str, dict]) -> None:
+    """The paper's depth figures from the study's own networks: R2 curves and depth examples."""
+    from cadence_bullet.data.dataset import RGBDDataset
+    from cadence_bullet.fsutil import atomic_write_bytes
+    from cadence_bullet.perception.experiments import depth_examples_png, r2_curves_png
+
+    results = {m.name: {"alpha": m.mde.alpha, "rhos": list(m.mde.rhos), "test": depth[m.name]["test"]}
+               for m in plan.models}
+    report = plan.out / "report"
+    atomic_write_bytes(report / "depth_r2_curves.png", r2_curves_png(results))
+    atomic_write_bytes(report / "depth_examples.png",
+                       depth_examples_png(plan.out / "models", results, RGBDDataset(plan.dataset, "test")))
+
+
+def _energy_tables(cfg: Preset) -> list[tuple[str, str]]:
+    """Table I under the shipped Jetson profile, the study's profile, and the local one where one
+    was measured (runs/energy/local-cpu.json, as make demo writes it)."""
+    from cadence_bullet.energy.profile import load_profile
+
+    names = dict.fromkeys(["jetson-orin-nano", cfg.energy.profile])
+    if Path("runs/energy/local-cpu.json").is_file():
+        names["runs/energy/local-cpu.json"] = None
+    return [(f"Energy profile: {name}", load_profile(name).table_md()) for name in names]
+
+
 def _setup(plan: Plan) -> str:
     """The study's set-up in words, for the page."""
     c = plan.cfg
@@ -215,7 +240,10 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
              for m in plan.models}
     claims = paper_claims(report["headline"], report["path_union"], depth)
     record["claims"] = claims
-    study_page(plan.out / "report", f"CADENCE on cadence-bullet: the {cfg.name} preset", _setup(plan), claims, depth)
+    if plan.models:
+        _depth_figures(plan, depth)
+    study_page(plan.out / "report", f"CADENCE on cadence-bullet: the {cfg.name} preset", _setup(plan), claims, depth,
+               _energy_tables(cfg))
     seconds["report"] = round(time.perf_counter() - started, 1)
     atomic_write_json(plan.out / "experiment.json", record)
     return record

@@ -65,10 +65,10 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
                                     for rho, m in metrics.items()))
     atomic_write_json(out / "results.json", {"n_test": len(subset), "epochs": epochs,
                                              "max_train_images": max_train_images, "runs": results})
-    atomic_write_bytes(out / "r2_curves.png", _curves_png(results))
+    atomic_write_bytes(out / "r2_curves.png", r2_curves_png(results))
     atomic_write_bytes(out / "r2_table.md", _table(results).encode())
     atomic_write_bytes(out / "finding.md", _finding(results, base.alpha, epochs, max_train_images).encode())
-    atomic_write_bytes(out / "depth_examples.png", _examples_png(out, results, test))
+    atomic_write_bytes(out / "depth_examples.png", depth_examples_png(out, results, test))
     return results
 
 
@@ -83,7 +83,10 @@ CURVE_PANELS = (("r2", "test R$^2$", "R$^2$, all pixels (the paper's score)"),
                 ("near_abs_rel", "AbsRel", "AbsRel, pixels nearer than {near:g} m"))
 
 
-def _curves_png(results: dict) -> bytes:
+def r2_curves_png(results: dict) -> bytes:
+    """R2 (all pixels, without the sky) and near-range AbsRel against network size, static networks
+    hollow, each slimmable configuration a line; ``results``: per network ``alpha``, ``rhos``, ``test``
+    (metrics by width)."""
     import matplotlib.pyplot as plt
 
     from cadence_bullet.plotting import png_bytes
@@ -154,8 +157,9 @@ def _finding(results: dict, alpha: int, epochs: int, max_train_images: int) -> s
     return "\n".join(lines) + "\n"
 
 
-def _examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
-    """For ``n`` test images, one row per family (static networks, slimmable I, slimmable II): the
+def depth_examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
+    """For ``n`` test images, one row per family (static networks, slimmable I, slimmable II; the
+    models in ``out/NAME``): the
     RGB image, the ground truth, then the predictions from the largest size down, on one log colour
     scale in metres (the colour bar)."""
     import matplotlib.pyplot as plt
@@ -171,6 +175,7 @@ def _examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
             r = results[name]
             families.append((f"slimmable {name[5:]}", [(name, float(rho), r["alpha"] * float(rho))
                                                        for rho in sorted(r["rhos"], reverse=True)]))
+    families = [(family, cols) for family, cols in families if cols]  # a study without static networks
     models = {name: load_model(out / name) for _, cols in families for name, _, _ in cols}
     max_depth = next(iter(models.values())).max_depth
     norm = LogNorm(1.0, max_depth)
