@@ -48,9 +48,12 @@ def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict]) -> li
             change = v["vs_largest_static"][measure]
             extra = ""
             if measure == "success":
-                sd = max(v["success"]["sd"], headline[v["vs_largest_static"]["against"]]["success"]["sd"])
+                other = headline[v["vs_largest_static"]["against"]]["success"]
+                sd = max(v["success"]["sd"], other["sd"])
                 points = v["vs_largest_static"]["success_points"]
-                extra = f" ({points:+.1f} points; the larger seed sd {100 * sd:.1f} points)"
+                spread = (f"the larger seed sd {100 * sd:.1f} points" if min(v["success"]["seeds"], other["seeds"]) > 1
+                          else "one seed: no spread measured")
+                extra = f" ({points:+.1f} points; {spread})"
             claims.append({"claim": f"{claim} ({name} against {v['vs_largest_static']['against']})",
                            "paper": f"{PAPER_HEADLINE[measure]:+.2f} %",
                            "here": "n/a" if change is None else f"{change:+.1f} %{extra}",
