@@ -58,12 +58,19 @@ class Plan:
     cfg: Preset
     seeds: tuple[int, ...]
     out: Path
-    worlds: tuple[Path, ...]
+    world_seeds: tuple[int, ...]
     """The policies' worlds (``nav.world_seeds``, or the preset's seed alone)."""
-    dataset_world: Path
-    """The world whose RGB-D data set trains every depth network (the preset's seed)."""
     models: tuple[DepthModel, ...]
     policies: tuple[Policy, ...]
+
+    @property
+    def worlds(self) -> tuple[Path, ...]:
+        return tuple(folders.world(self.cfg.name, s) for s in self.world_seeds)
+
+    @property
+    def dataset_world(self) -> Path:
+        """The world whose RGB-D data set trains every depth network (the preset's seed)."""
+        return folders.world(self.cfg.name, self.cfg.seed)
 
     @property
     def dataset(self) -> Path:
@@ -111,6 +118,4 @@ def plan_experiment(cfg: Preset, out: str | Path | None = None) -> Plan:
     if "adaptive_II" in families:
         policies.append(Policy("adaptive-II", "adaptive_II", "adaptive", rhos=tuple(e.rhos_ii) + (0.0,),
                                model="slim-II"))
-    world_seeds = cfg.nav.world_seeds or (cfg.seed,)
-    return Plan(cfg, tuple(e.seeds), out, tuple(folders.world(cfg.name, s) for s in world_seeds),
-                folders.world(cfg.name, cfg.seed), tuple(models), tuple(policies))
+    return Plan(cfg, tuple(e.seeds), out, tuple(cfg.nav.world_seeds or (cfg.seed,)), tuple(models), tuple(policies))

@@ -9,6 +9,7 @@ trial per (policy, seed), on Ray Tune or one after another in this process; the 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import json
 import os
@@ -29,17 +30,17 @@ def _data_stages(plan: Plan, log) -> None:
     from cadence_bullet.world.build import generate_world
 
     cfg = plan.cfg
-    for world in dict.fromkeys(plan.worlds + (plan.dataset_world,)):
-        seed = int(world.name.rsplit("-", 1)[1])
+    for seed in dict.fromkeys(plan.world_seeds + (cfg.seed,)):
+        world = folders.world(cfg.name, seed)
         generate_world(cfg.world, seed, cfg.name, world)
-        if world in plan.worlds:
+        if seed in plan.world_seeds:
             build_cache(world, folders.cache(world), cfg, progress=False)
             make_paths(world, folders.paths(world), cfg, cfg.seed)
     collect_rgbd(plan.dataset_world, plan.dataset, cfg, cfg.seed, progress=False)
     log(f"data: worlds {', '.join(w.name for w in plan.worlds)}, their caches and paths; data set {plan.dataset}")
 
 
-def _trained(model, log) -> bool:
+def _trained(model) -> bool:
     """The model folder holds a finished training of exactly this config (e.g. a copied model
     whose resume state was not kept)."""
     folder = model.folder
@@ -48,8 +49,6 @@ def _trained(model, log) -> bool:
         history = json.loads((folder / "history.json").read_text())
     except (OSError, ValueError):
         return False
-    import dataclasses
-
     same = config.get("train") == json.loads(json.dumps(dataclasses.asdict(model.mde)))
     return same and (folder / "best.safetensors").is_file() and len(history) >= model.mde.epochs
 
@@ -65,7 +64,7 @@ def _depth_networks(plan: Plan, log) -> dict[str, str]:
     names = {}
     for model in plan.models:
         started = time.perf_counter()
-        if not _trained(model, log):
+        if not _trained(model):
             train_mde(plan.dataset, model.folder, model.mde, plan.cfg.seed, progress=False,
                       log=lambda m, n=model.name: log(f"{n}: {m}"))
         if not (model.folder / "metrics.json").is_file():
