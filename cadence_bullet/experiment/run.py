@@ -87,14 +87,6 @@ def trial_spec(plan: Plan, policy, seed: int, predictions: dict[str, str]) -> di
             "preset": policy.preset(plan.cfg).to_dict(), "threads": max(1, int(plan.cfg.experiment.cpus_per_trial))}
 
 
-def _finished(run: Path, cfg: Preset) -> bool:
-    try:
-        state = json.loads((run / "state.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (run / "test.json").is_file() and state.get("timesteps", 0) >= cfg.dqn.total_timesteps
-
-
 def run_trial(spec: dict) -> dict:
     """Train (or resume, or only read back) one (policy, seed) run; returns its test summary's
     success and energy. A finished run is not trained again; its replay buffer is deleted (only a
@@ -102,13 +94,13 @@ def run_trial(spec: dict) -> dict:
     import torch
 
     from cadence_bullet.nav.run import check_world_inputs
-    from cadence_bullet.nav.train import train_policy
+    from cadence_bullet.nav.train import run_finished, train_policy
 
     os.chdir(spec["cwd"])
     torch.set_num_threads(spec["threads"])
     cfg, run = preset_from_dict(spec["preset"]), Path(spec["run_dir"])
     started = time.perf_counter()
-    if not _finished(run, cfg):
+    if not run_finished(run, cfg):
         caches, paths = check_world_inputs(spec["worlds"], spec["mode"] == "ground_truth", spec["predictions"])
         one = len(caches) == 1
         train_policy(caches[0] if one else caches, paths[0] if one else paths, run, cfg, spec["mode"],
@@ -202,7 +194,9 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     seconds["depth_networks"] = round(time.perf_counter() - started, 1)
 
     specs = [trial_spec(plan, p, s, predictions) for p, s in plan.trials()]
-    todo = [s for s in specs if not _finished(Path(s["run_dir"]), preset_from_dict(s["preset"]))]
+    from cadence_bullet.nav.train import run_finished
+
+    todo = [s for s in specs if not run_finished(s["run_dir"], preset_from_dict(s["preset"]))]
     log(f"trials: {len(specs)} ({len(plan.policies)} policies x {len(plan.seeds)} seeds), "
         f"{len(specs) - len(todo)} finished before")
     started = time.perf_counter()

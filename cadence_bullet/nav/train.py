@@ -74,6 +74,22 @@ def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: V
                                                           "bad": validation.bad, "history": validation.history}})
 
 
+def rl_done(state: dict, cfg: Preset) -> bool:
+    """Whether a run's RL is over, from its state.json: the step budget is spent, or validation
+    stopped it early (``validation.patience`` evaluations without a better score)."""
+    return state["timesteps"] >= cfg.dqn.total_timesteps or state["validation"]["bad"] >= cfg.validation.patience
+
+
+def run_finished(out: str | Path, cfg: Preset) -> bool:
+    """The run folder holds a finished run: its RL is over (:func:`rl_done`) and it was tested."""
+    out = Path(out)
+    try:
+        state = json.loads((out / "state.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return (out / "test.json").is_file() and rl_done(state, cfg)
+
+
 def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
                  static_rho: float = 1.0, seed: int = 0, progress: bool = False, predictions: str | None = None
                  ) -> dict:
@@ -101,14 +117,17 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
                                  seed=seed)
     v = cfg.validation
     validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience, select=v.select)
+    stopped = False
     if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
         resume_rl = (out / "checkpoint.zip").is_file()
         model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], vec)
         reset = not resume_rl
         if resume_rl:
-            if model.num_timesteps < d.total_timesteps:  # a finished run needs no buffer to be tested again
-                model.load_replay_buffer(out / "replay_buffer.pkl")
             state = json.loads((out / "state.json").read_text())
+            # a run stopped early by validation is over too: it is tested again, not trained on
+            stopped = rl_done(state, cfg)
+            if not stopped:  # a finished run needs no buffer to be tested again
+                model.load_replay_buffer(out / "replay_buffer.pkl")
             schedule.load_state_dict(state["curriculum"])
             v = state["validation"]
             validation.restore(v["episodes"], v["best"], v["bad"], v["history"])
@@ -123,7 +142,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             atomic_write_json(out / "config.json", config)
             model.save(out / "pretrained.tmp.zip")
             (out / "pretrained.tmp.zip").replace(out / "pretrained.zip")
-    remaining = d.total_timesteps - model.num_timesteps
+    remaining = 0 if stopped else d.total_timesteps - model.num_timesteps
     resumed_without_demos = getattr(model, "demonstrations", False) is None
     if remaining > 0 and resumed_without_demos and w.demo_paths > 0 and cfg.dqfd.demo_in_batch > 0:
         # resumed: the demonstrations are rebuilt (deterministic from the seed), not saved

@@ -67,6 +67,27 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
 
 
 @pytest.mark.slow
+def test_a_run_stopped_early_by_validation_is_finished_and_tested_again_without_its_buffer(nav_data, tmp_path):
+    """Before, a rerun took an early-stopped run (fewer steps than the budget) for a killed one and
+    failed on its deleted replay buffer (the study deletes finished runs' buffers)."""
+    import json
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.train import run_finished, train_policy
+
+    cache, paths, cfg = nav_data
+    cfg = apply_overrides(cfg, {"dqn": {"total_timesteps": 5000},
+                                "validation": {"patience": 1, "val_every_episodes": 2}})
+    r = train_policy(cache, paths, tmp_path / "run", cfg, "ground_truth", seed=0)
+    assert r["timesteps"] < 5000 and run_finished(tmp_path / "run", cfg)  # stopped at its second validation
+    (tmp_path / "run" / "replay_buffer.pkl").unlink()
+    again = train_policy(cache, paths, tmp_path / "run", cfg, "ground_truth", seed=0)
+    assert again["timesteps"] == r["timesteps"] and again["test"]["success_rate"] == r["test"]["success_rate"]
+    assert json.loads((tmp_path / "run" / "state.json").read_text())["timesteps"] == r["timesteps"]
+    assert not run_finished(tmp_path / "run", apply_overrides(cfg, {"validation": {"patience": 5}}))
+
+
+@pytest.mark.slow
 def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     """The pieces work together on the tiny preset (not that it learns): curriculum pushed to the
     env, validation, checkpoints, best model, test evaluation; a rerun resumes at the end."""
