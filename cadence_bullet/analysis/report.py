@@ -156,7 +156,7 @@ def width_behaviour(paths: list[dict], magnitudes_m: list[float]) -> dict:
             "persistence": {k: persistence[k] for k in sorted(persistence, reverse=True)}}
 
 
-def _finish(fig, ax, xlabel: str, ylabel: str) -> bytes:
+def _finish(fig, ax, xlabel: str, ylabel: str, legend: bool = True) -> bytes:
     """Labels, a [0, 1] success axis, grid and legend; the PNG."""
     from cadence_bullet.plotting import png_bytes
 
@@ -164,7 +164,8 @@ def _finish(fig, ax, xlabel: str, ylabel: str) -> bytes:
     ax.set_ylabel(ylabel)
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if legend:
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return png_bytes(fig)
 
@@ -187,7 +188,8 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
                 ax.fill_between(steps, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.2)
     figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
 
-    fig, ax = plt.subplots(figsize=(6, 3.6))
+    fig, ax = plt.subplots(figsize=(8.5, 3.8))
+    adaptive_colours, adaptive_seen = ("tab:orange", "tab:red", "tab:brown"), []
     for name, members in groups.items():  # mean over seeds, error bars one standard deviation
         energy = np.array([r["summary"]["mean_energy_mJ"] for r in members])
         success = np.array([r["summary"]["success_rate"] for r in members])
@@ -197,15 +199,25 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
             if len(members) > 1:
                 ax.axhspan(success.mean() - success.std(), success.mean() + success.std(), color="tab:green",
                            alpha=0.1)
-        else:
-            solid = members[0]["mode"] == "adaptive"
-            ax.errorbar(energy.mean(), success.mean(), xerr=energy.std(), yerr=success.std(), fmt="o", ms=8,
-                        label=label, color="tab:orange" if solid else "tab:blue",
-                        mfc="tab:orange" if solid else "none", capsize=3)
+        else:  # static networks hollow circles, the slimmable held at a width hollow squares, adaptive solid
+            mode, rho, _, static_net = _policy_key(members[0])
+            if mode == "adaptive":
+                style = {"fmt": "D", "color": adaptive_colours[len(adaptive_seen) % len(adaptive_colours)]}
+                adaptive_seen.append(name)
+                style["mfc"] = style["color"]
+            else:
+                style = {"fmt": "o" if static_net else "s", "color": "tab:blue" if static_net else "tab:purple",
+                         "mfc": "none"}
+                ax.annotate(f"{static_net}" if static_net else f"{rho:g}", (energy.mean(), success.mean()),
+                            textcoords="offset points", xytext=(6, 4), fontsize=7, color=style["color"])
+            ax.errorbar(energy.mean(), success.mean(), xerr=energy.std(), yerr=success.std(), ms=7, label=label,
+                        capsize=3, **style)
     for (name, s), marker in zip(base.items(), ("x", "^"), strict=False):  # random, greedy
         ax.plot(s["mean_energy_mJ"], s["success_rate"], marker, color="dimgrey", mfc="none", ms=7,
                 label=f"{name} (rho 1)")
-    figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the points, not over them
+    figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success",
+                                         legend=False)
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     entries = [(f"{name} ({len(m)} seeds)", [r["summary"]["success_per_level"] for r in m])
