@@ -9,7 +9,6 @@ trial per (policy, seed), on Ray Tune or one after another in this process; the 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import os
@@ -40,19 +39,6 @@ def _data_stages(plan: Plan, log) -> None:
     log(f"data: worlds {', '.join(w.name for w in plan.worlds)}, their caches and paths; data set {plan.dataset}")
 
 
-def _trained(model) -> bool:
-    """The model folder holds a finished training of exactly this config (e.g. a copied model
-    whose resume state was not kept)."""
-    folder = model.folder
-    try:
-        config = json.loads((folder / "config.json").read_text())
-        history = json.loads((folder / "history.json").read_text())
-    except (OSError, ValueError):
-        return False
-    same = config.get("train") == json.loads(json.dumps(dataclasses.asdict(model.mde)))
-    return same and (folder / "best.safetensors").is_file() and len(history) >= model.mde.epochs
-
-
 def _depth_networks(plan: Plan, log) -> dict[str, str]:
     """Train, evaluate and predict every depth network; returns name -> its predictions' name."""
     import torch
@@ -64,9 +50,8 @@ def _depth_networks(plan: Plan, log) -> dict[str, str]:
     names = {}
     for model in plan.models:
         started = time.perf_counter()
-        if not _trained(model):
-            train_mde(plan.dataset, model.folder, model.mde, plan.cfg.seed, progress=False,
-                      log=lambda m, n=model.name: log(f"{n}: {m}"))
+        train_mde(plan.dataset, model.folder, model.mde, plan.cfg.seed, progress=False,
+                  log=lambda m, n=model.name: log(f"{n}: {m}"))  # returns at once where it is trained
         if not (model.folder / "metrics.json").is_file():
             evaluate_model(model.folder)
         names[model.name] = model_checksum(model.folder)

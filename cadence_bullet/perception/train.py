@@ -175,12 +175,19 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
 
+    last = out / "last.pt"
+    history_path = out / "history.json"
+    if not last.is_file() and (out / "best.safetensors").is_file() and history_path.is_file():
+        # a finished model copied without its resume state (a committed model): nothing to train
+        history = json.loads(history_path.read_text())
+        if len(history) >= cfg.epochs:
+            best = min(history, key=lambda h: np.mean([v[_selection_metric(cfg.loss)] for v in h["val"].values()]))
+            return {"best_epoch": best["epoch"], "epochs": len(history), "val": best["val"]}
     torch.manual_seed(seed)
     net = SlimmableDepthNet(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     state = {"epoch": 0, "best_loss": math.inf, "best_epoch": -1, "bad_epochs": 0, "history": []}
-    last = out / "last.pt"
     if last.is_file():
         ck = torch.load(last, weights_only=True)
         net.load_state_dict(ck["model"])

@@ -126,6 +126,15 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
     b = load_file(tmp_path / "resumed" / "best.safetensors")
     assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-5) for k in a)
 
+    # a finished model copied without its resume state (as models/quick-7 is committed) is not trained again
+    import shutil
+
+    shutil.copytree(tmp_path / "full", tmp_path / "copied", ignore=shutil.ignore_patterns("last.pt", "tb"))
+    weights = (tmp_path / "copied" / "best.safetensors").read_bytes()
+    again = train_mde(tiny_ds, tmp_path / "copied", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert again == json.loads(json.dumps(full)) and (tmp_path / "copied" / "best.safetensors").read_bytes() == weights
+    assert not (tmp_path / "copied" / "last.pt").exists()
+
     net = load_model(tmp_path / "full")
     assert net.alpha == 16 and net.rhos == (1.0, 0.5, 0.25, 0.125)
     assert main(["mde", "eval", "--model", str(tmp_path / "full")]) == 0
