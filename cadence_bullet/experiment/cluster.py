@@ -53,7 +53,8 @@ def start_ray(address: str | None = None, num_cpus: int | None = None):
         kwargs.update(num_cpus=num_cpus or os.cpu_count(), include_dashboard=False,
                       object_store_memory=200 * 2**20)  # the tasks pass file names, not arrays
     try:
-        ray.init(address=address, **kwargs)
+        # "local": a new instance even where a cluster started by `ray start` is running or left its address
+        ray.init(address=address or "local", **kwargs)
     except Exception as e:  # Ray raises ConnectionError, RuntimeError, TimeoutError, plain Exception
         where = f"the Ray cluster at {address}" if address else "a local Ray instance"
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
