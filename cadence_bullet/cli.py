@@ -383,12 +383,19 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
         cfg = apply_overrides(cfg, {"seed": args.seed})
     log = (lambda m: None) if args.quiet else (lambda m: print(m, flush=True))
-    record = run_experiment(cfg, args.out, args.ray_address, use_ray=not args.no_ray, log=log)
+    if args.smoke:
+        from cadence_bullet.experiment.smoke import run_smoke
+
+        record = run_smoke(cfg, args.out, args.ray_address, use_ray=not args.no_ray, log=log)
+    else:
+        record = run_experiment(cfg, args.out, args.ray_address, use_ray=not args.no_ray, log=log)
     for t in record["trials"]:
         r = t["result"]
         print(f"{t['policy']} seed {t['seed']}: test success {r['success_rate']:.3f}, "
               f"{r['mean_energy_mJ']:.1f} mJ per path")
     print(f"wrote {record['out']}/experiment.json and the report in {record['out']}/report")
+    if args.smoke:
+        print(f"the whole study's cost, extrapolated: {record['out']}/cost.md")
     return 0
 
 
@@ -530,6 +537,9 @@ def build_parser() -> argparse.ArgumentParser:
     xp.add_argument("--ray-address", default=None,
                     help="a running Ray cluster (e.g. ray://HOST:10001 or auto); default: a local Ray instance")
     xp.add_argument("--no-ray", action="store_true", help="run the trials one after another in this process")
+    xp.add_argument("--smoke", action="store_true",
+                    help="every stage at the preset's shapes on a sliver of the work, and the whole study's "
+                         "cost extrapolated from its rates (OUT/cost.md; default OUT runs/experiment-PRESET-smoke)")
     xp.add_argument("--quiet", action="store_true")
     xp.set_defaults(func=cmd_experiment, stage_key="experiment")
 

@@ -161,3 +161,45 @@ def test_study_without_ray_runs_its_trials_in_this_process(tmp_path, monkeypatch
     assert Path("study/policies/ground-truth-s0/test.json").is_file()
     assert Path("study/report/index.html").read_text().count("data:image/png;base64,") >= 3
     assert "| claim of the paper |" in Path("study/report/claims.md").read_text()
+
+
+@pytest.mark.slow
+def test_smoke_runs_every_stage_on_a_sliver_and_prices_the_whole_study(tmp_path, monkeypatch):
+    from cadence_bullet.data.cache import plan_chunks
+    from cadence_bullet.experiment.smoke import SMOKE_WORLD_M, run_smoke, smoke_preset
+    from cadence_bullet.world.spec import load_grids
+
+    monkeypatch.chdir(tmp_path)
+    cfg = get_preset("tiny")
+    record = run_smoke(cfg, "smoke", use_ray=False, log=lambda m: None)
+    out = Path("smoke")
+    cost, rates = record["cost"], json.loads((out / "rates.json").read_text())
+    # the sliver flew the preset's shapes in its own small world
+    assert smoke_preset(cfg).name == "tiny-smoke" and len(record["trials"]) == 2
+    for t in record["trials"]:
+        run_cfg = json.loads((Path(t["run"]) / "config.json").read_text())["preset"]
+        assert run_cfg["camera"] == json.loads(json.dumps(cfg.to_dict()["camera"]))
+        assert run_cfg["world"]["size_m"] == SMOKE_WORLD_M and run_cfg["world"]["grid_res_m"] == cfg.world.grid_res_m
+    # the rates were measured on the preset's own world, kept for a real run
+    occupied = load_grids(Path("worlds/tiny-7"))[2]["occupied"]
+    assert rates["world"]["n_views"] == 4 * int((~occupied).sum()) == sum(len(c) for c in plan_chunks(occupied, 8)[0])
+    # every figure is a measured rate times the full study's count
+    plan = plan_experiment(cfg)
+    assert cost["counts"]["trials"] == len(plan.policies) * len(plan.seeds)
+    assert cost["counts"]["depth_networks"] == [m.name for m in plan.models]
+    assert cost["hours"]["caches"] == pytest.approx(  # rounded to 0.01 h in cost.json
+        rates["world"]["n_views"] * rates["cache"]["s_per_view"] / 3600, abs=0.006)
+    views = rates["world"]["n_views"]
+    assert cost["disk_gb"]["caches"] == pytest.approx(views * rates["cache"]["bytes_per_view"] / 1e9, abs=0.06)
+    # uncompressed rgb (3 bytes) and uint16 depth (2) per pixel, a little header and metadata
+    assert 5 * cfg.camera.width_px * cfg.camera.height_px <= rates["cache"]["bytes_per_view"] \
+        < 6 * cfg.camera.width_px * cfg.camera.height_px
+    assert rates["nav"]["transition_bytes"] > 0 and all(
+        v["train_s_per_image"] > 0 for v in rates["networks"].values())
+    page = (out / "cost.md").read_text()
+    assert "On this machine" in page and "Disk" in page
+    # a second call measures, trains and tests nothing again
+    stamps = {t["run"]: (Path(t["run"]) / "test.json").stat().st_mtime_ns for t in record["trials"]}
+    again = run_smoke(cfg, "smoke", use_ray=False, log=lambda m: None)
+    assert json.loads((out / "rates.json").read_text()) == rates
+    assert {t["run"]: (Path(t["run"]) / "test.json").stat().st_mtime_ns for t in again["trials"]} == stamps

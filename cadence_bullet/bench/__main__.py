@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env} [--json] (env: [--no-policy])"""
+"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke} [--json] (env: [--no-policy])"""
 
 from __future__ import annotations
 
@@ -15,7 +15,9 @@ def main(argv: list[str] | None = None) -> int:
                         ("cache", "observation cache build, lookups, A* paths, sizes"),
                         ("moves", "live/cache move agreement on quick worlds of three seeds"),
                         ("mde", "depth-network latency per width, slimming overhead, training rate"),
-                        ("env", "cached navigation env steps/s and double-DQN training steps/s")):
+                        ("env", "cached navigation env steps/s and double-DQN training steps/s"),
+                        ("smoke", "the paper preset's smoke study from nothing against its 10 minutes, and the "
+                                  "whole study's extrapolated cost")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
@@ -33,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.moves import run
     elif args.what == "mde":
         from cadence_bullet.bench.mde import run
+    elif args.what == "smoke":
+        from cadence_bullet.bench.smoke import run
     else:
         from cadence_bullet.bench.env import run
     from cadence_bullet.errors import CadenceError
