@@ -39,7 +39,7 @@ install: $(STAMP)
 # what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
 DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 57 minutes,about 30 minutes (TRAIN_MDE=1: about 57))
 DEMO_MINUTES_tiny := about 1 minute
-DEMO_MINUTES_paper := many hours (the paper preset has never run end to end)
+DEMO_MINUTES_paper := many hours (never run end to end; cadence experiment --preset paper --smoke prices it)
 
 demo: $(STAMP)
 	@echo "make demo PRESET=$(PRESET): world $(WORLD), RGB-D data set, cache, episode sets, the slimmable depth"

@@ -207,12 +207,17 @@ def nav_rates(record: dict, cfg: Preset) -> dict:
     env = CadenceNavEnv(folders.cache(world), folders.paths(world), cfg, mode="ground_truth", seed=0)
     env.reset(seed=0)
     env.action_space.seed(0)
-    n, started = 300, time.perf_counter()
-    for _ in range(n):
-        _, _, done, truncated, _ = env.step(env.action_space.sample())
-        if done or truncated:
-            env.reset()
-    env_s = (time.perf_counter() - started) / n
+
+    def fly(n: int) -> float:
+        started = time.perf_counter()
+        for _ in range(n):
+            _, _, done, truncated, _ = env.step(env.action_space.sample())
+            if done or truncated:
+                env.reset()
+        return (time.perf_counter() - started) / n
+
+    fly(200)  # the cache's chunks are read on first use: not a step's cost
+    env_s = fly(1000)
     obs = env.observation_space
     obs_bytes = sum(int(np.prod(s.shape)) * s.dtype.itemsize for s in obs.spaces.values()) \
         if hasattr(obs, "spaces") else int(np.prod(obs.shape)) * obs.dtype.itemsize
