@@ -87,6 +87,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench moves
 	$(PY) -m cadence_bullet.bench mde
 	$(PY) -m cadence_bullet.bench env
+	$(PY) -m cadence_bullet.bench smoke
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

@@ -4,8 +4,9 @@ sliver of the work, and the whole study's cost extrapolated from the rates it me
 Two parts, both resumable (a measured rate is kept in ``OUT/rates.json`` and not measured again):
 
 - **rates on the full-size world** (``OUT/rates/``): the preset's own world (``worlds/PRESET-SEED``,
-  kept for a real run) generated and its step table computed, a few A* paths, a few RGB-D samples,
-  one cache chunk, a training step and predictions of every depth network of the study;
+  kept for a real run) generated, its step table priced from a sample of poses, a few A* paths, a
+  few RGB-D samples, one cache chunk, training steps and predictions of every depth network of the
+  study;
 - **the study on a sliver** (:func:`smoke_preset`): the preset's camera, grid, moves, networks and
   DQN on a small world with a few samples, one training epoch, a few hundred DQN steps on full-size
   depth stacks, the report; it gives the DQN's rates (environment steps with learning, test steps,
@@ -54,7 +55,7 @@ def smoke_preset(cfg: Preset) -> Preset:
         "nav": {"world_seeds": []},
         # learning from the first batch on: nearly every step pays for its share of gradient steps
         "dqn": {"total_timesteps": 300, "learning_starts": d.batch_size, "buffer_size": 1000,
-                "exploration_steps": 200, "checkpoint_steps": 300, "n_envs": 1},
+                "exploration_steps": 200, "checkpoint_steps": 300},
         "curriculum": {"burn_in_episodes": 0, "level_up_episodes": 1, "level_up_success": 0.0},
         "validation": {"val_every_episodes": 10, "val_paths": 2},
         "warm_start": {"demo_paths": min(cfg.warm_start.demo_paths, 20),
