@@ -144,9 +144,9 @@ def measure_rates(cfg: Preset, out: Path, log=print) -> dict:
         return {"s_per_path": seconds / max(n, 1), "paths": n, "test_mean_length": float(test.length.mean())}
 
     def collect_rate() -> dict:
-        small = apply_overrides(cfg, {"collect": {"n_samples": 16, "shard_size": 16}})
-        summary, seconds = _timed(collect_rgbd, world, work / "dataset", small, cfg.seed, progress=False)
         n = 16
+        small = apply_overrides(cfg, {"collect": {"n_samples": n, "shard_size": n}})
+        _, seconds = _timed(collect_rgbd, world, work / "dataset", small, cfg.seed, progress=False)
         return {"s_per_sample": seconds / n, "bytes_per_sample": _bytes(work / "dataset") / n}
 
     def cache_rate() -> dict:
