@@ -237,7 +237,9 @@ class CacheConfig:
         _check(self.workers >= 1, "cache.workers must be >= 1")
 
 
-DEPTH_LOSSES = ("l1", "log_l1", "inv_l1")
+DEPTH_LOSSES = ("l1", "log_l1", "inv_l1", "rel_l1")
+WIDTH_SAMPLING = ("all", "sandwich")
+MEMORY_FORMATS = ("auto", "channels_last", "contiguous")
 """The depth network's per-pixel losses (perception.train.depth_loss)."""
 
 
@@ -251,8 +253,10 @@ class MDEConfig:
     """Widths trained together (configuration I); every step sums the loss over all of them."""
     epochs: int = 10
     """Maximum training epochs (quick: 10 epochs of the 8,000 training images fit 20 minutes on 2 cores)."""
-    batch_size: int = 32
-    """Images per optimizer step."""
+    batch_size: int = 16
+    """Images per optimizer step. In a short budget more steps beat larger batches: 3 epochs of 3,000
+    images at batch 32 / 16 reached AbsRel 0.248 / 0.229 at rho 1, with the gradient term batch
+    32 / 16 / 8 0.220 / 0.186 / 0.172; in an equal time batch 16 and 8 tie (0.176 / 0.172)."""
     lr: float = 1e-2
     """Peak learning rate (AdamW, cosine decay over the epochs). At 2e-3 the narrow widths barely learn
     in a short budget (rho 1/8 near-range AbsRel 5.7 after 3 epochs of 3,000 images, 0.54 at 1e-2)."""
@@ -264,12 +268,27 @@ class MDEConfig:
     loss: str = "log_l1"
     """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth or
     ``inv_l1`` on inverse depth (both weigh near range; perception.train.depth_loss)."""
+    augment: bool = False
+    """Random horizontal flips and brightness/contrast/colour jitter of the training images (the
+    network underfits its budget and the test images are rendered as the training ones: off for
+    quick, rho 1 AbsRel 0.186 -> 0.180 in the short budget; the paper preset keeps them)."""
+    grad_weight: float = 0.5
+    """Weight of the gradient-matching term on log depth beside ``loss`` (0: off;
+    perception.train.gradient_loss): sharp depth edges where the truth has them."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
+    width_sampling: str = "all"
+    """Which widths each optimizer step trains: ``all`` of ``rhos``, or ``sandwich`` (the largest, the
+    smallest and one other drawn at random: the sandwich rule of universally slimmable networks)."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
     1/8 the running averages lagged the weights: validation AbsRel 1.82, calibrated on 512 images 0.30."""
+    memory_format: str = "auto"
+    """Tensor layout for training: ``channels_last`` (oneDNN's convolutions: 1.33x faster on an
+    AVX-512 CPU), ``contiguous`` (batch norm of few channels at full resolution is several times
+    cheaper: 1.1-1.25x faster per step on an AVX2 CPU), or ``auto``: channels-last where the CPU
+    has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures both)."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""
     max_depth_m: float = 255.0
@@ -279,9 +298,14 @@ class MDEConfig:
         _check(self.alpha >= 8 and self.alpha % 8 == 0, f"mde.alpha must be a multiple of 8, got {self.alpha}")
         _check(len(self.rhos) > 0 and all(0 < r <= 1 for r in self.rhos), "mde.rhos must be in (0, 1]")
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
+        _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
         _check(self.lr > 0 and self.weight_decay >= 0 and min(self.max_train_images, self.bn_calibration_images) >= 0,
                "mde lr > 0, decay >= 0, image counts >= 0")
         _check(self.loss in DEPTH_LOSSES, f"mde.loss must be one of {', '.join(DEPTH_LOSSES)}, got {self.loss!r}")
+        _check(self.memory_format in MEMORY_FORMATS,
+               f"mde.memory_format must be one of {', '.join(MEMORY_FORMATS)}, got {self.memory_format!r}")
+        _check(self.width_sampling in WIDTH_SAMPLING,
+               f"mde.width_sampling must be one of {', '.join(WIDTH_SAMPLING)}, got {self.width_sampling!r}")
 
 
 @dataclass(frozen=True)
@@ -643,7 +667,8 @@ PRESETS: dict[str, Preset] = {
         camera=CameraConfig(width_px=256, height_px=144),
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
-        mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0),
+        mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
+                      grad_weight=0.0, augment=True),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -37,28 +37,49 @@ def run(seed: int = 7, log=print) -> dict:
                 f"{b:7.2f} ms   overhead {a / b:.2f}x")
     out["slim_overhead_max"] = max(out["slim_overhead"].values())
 
-    # training throughput: the quick recipe (its batch and loss, every step sums the loss over all four
-    # widths), channels-last as train_mde runs it against the default contiguous layout
-    from cadence_bullet.perception.train import train_step
+    # training throughput: the quick recipe (its batch, loss, gradient term and width sampling), first with
+    # glibc's default malloc, then with freed memory retained (what train_mde sets; it cannot be undone in a
+    # process, so it is measured second), in both layouts; mde.memory_format "auto" picks one by the CPU
+    from cadence_bullet.malloc import retain_freed_memory
+    from cadence_bullet.perception.train import memory_format, step_widths, train_step
 
-    q = get_preset("quick")
-    cam, bs = q.camera, q.mde.batch_size
+    q = get_preset("quick").mde
+    cam, bs = get_preset("quick").camera, q.batch_size
     x = torch.from_numpy(benchmark_images(None, bs, cam.height_px, cam.width_px, seed)).permute(0, 3, 1, 2)
     y = torch.rand(bs, 1, cam.height_px, cam.width_px) * 100 + 1
-    for key, layout in (("train_images_per_s_contiguous", torch.contiguous_format),
-                        ("train_images_per_s", torch.channels_last)):
+    gen = torch.Generator().manual_seed(seed)
+    auto = "channels_last" if memory_format("auto") is torch.channels_last else "contiguous"
+
+    def images_per_s(layout: torch.memory_format) -> float:
         net = SlimmableDepthNet(*SHAPES["quick"]).to(memory_format=layout)
         opt = torch.optim.AdamW(net.parameters(), 1e-3)
         xs = x.contiguous(memory_format=layout)
-        train_step(net, opt, xs, y, loss=q.mde.loss)
+
+        def step():
+            train_step(net, opt, xs, y, q.distill, q.loss, step_widths(net.rhos, q.width_sampling, gen), q.grad_weight)
+
+        step()
         t, n = time.perf_counter(), 0
         while time.perf_counter() - t < 5.0:
-            train_step(net, opt, xs, y, loss=q.mde.loss)
+            step()
             n += len(x)
-        out[key] = round(n / (time.perf_counter() - t), 1)
-    out["train_channels_last_speedup"] = round(out["train_images_per_s"] / out["train_images_per_s_contiguous"], 2)
-    log(f"training (quick recipe, batch {bs}, 4 widths per step): {out['train_images_per_s']:.0f} images/s "
-        f"channels-last, {out['train_images_per_s_contiguous']:.0f} contiguous "
-        f"({out['train_channels_last_speedup']:.2f}x)")
+        return round(n / (time.perf_counter() - t), 1)
+
+    layouts = {"contiguous": torch.contiguous_format, "channels_last": torch.channels_last}
+    default_malloc = images_per_s(layouts[auto])
+    out["train_malloc_retained"] = retain_freed_memory()
+    for name, layout in layouts.items():
+        out[f"train_images_per_s_{name}"] = images_per_s(layout)
+    out["train_layout_auto"] = auto
+    out["train_images_per_s"] = out[f"train_images_per_s_{auto}"]
+    out["train_images_per_s_default_malloc"] = default_malloc
+    out["train_retained_malloc_speedup"] = round(out["train_images_per_s"] / default_malloc, 2)
+    out["train_channels_last_speedup"] = round(out["train_images_per_s_channels_last"]
+                                               / out["train_images_per_s_contiguous"], 2)
+    log(f"training (quick recipe, batch {bs}, widths: {q.width_sampling}): {out['train_images_per_s']:.0f} "
+        f"images/s as train_mde runs it ({auto}, freed memory retained), {default_malloc:.0f} with glibc's "
+        f"default malloc ({out['train_retained_malloc_speedup']:.2f}x); channels-last "
+        f"{out['train_images_per_s_channels_last']:.0f}, contiguous {out['train_images_per_s_contiguous']:.0f} "
+        f"({out['train_channels_last_speedup']:.2f}x; auto picks {auto} on {torch.backends.cpu.get_cpu_capability()})")
     log(f"target: slimmed within 1.3x of static ({out['slim_overhead_max']:.2f}x worst)")
     return out

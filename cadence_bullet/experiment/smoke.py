@@ -78,20 +78,22 @@ def _network_rates(plan: Plan, batch: int = 4, seed: int = 0) -> dict:
 
     from cadence_bullet.perception.network import SlimmableDepthNet
     from cadence_bullet.perception.predict import predict_views
-    from cadence_bullet.perception.train import train_step
+    from cadence_bullet.perception.train import memory_format, train_step
 
     cam = plan.cfg.camera
+    layout = memory_format(plan.cfg.mde.memory_format)
     rng = np.random.default_rng(seed)
     rgb = rng.integers(0, 256, (batch, cam.height_px, cam.width_px, 3), dtype=np.uint8)
-    x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().contiguous(memory_format=torch.channels_last)
+    x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().contiguous(memory_format=layout)
     y = torch.from_numpy(rng.uniform(1.0, 100.0, (batch, 1, cam.height_px, cam.width_px)).astype(np.float32))
     torch.manual_seed(seed)
     out = {}
     for model in plan.models:
-        net = SlimmableDepthNet(model.mde.alpha, model.mde.rhos).to(memory_format=torch.channels_last)
+        net = SlimmableDepthNet(model.mde.alpha, model.mde.rhos).to(memory_format=layout)
         opt = torch.optim.AdamW(net.parameters(), 1e-4)
-        train_step(net, opt, x, y, loss=model.mde.loss)
-        seconds = min(_timed(train_step, net, opt, x, y, loss=model.mde.loss)[1] for _ in range(2))
+        kw = {"loss": model.mde.loss, "grad_weight": model.mde.grad_weight}
+        train_step(net, opt, x, y, **kw)
+        seconds = min(_timed(train_step, net, opt, x, y, **kw)[1] for _ in range(2))
         predict = {}
         for rho in model.mde.rhos:
             predict_views(net, rgb[:1], rho)

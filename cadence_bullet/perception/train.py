@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader
 from cadence_bullet.config import DEPTH_LOSSES, MDEConfig
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
+from cadence_bullet.malloc import retain_freed_memory
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet
 from cadence_bullet.perception.slim import calibrate_batch_norm
@@ -45,38 +46,77 @@ def depth_loss(pred: torch.Tensor, target: torch.Tensor, kind: str, max_depth: f
     ``l1``: |pred - target| / max_depth, the paper's (every metre weighs the same, so the far street
     and the sky dominate); ``log_l1``: |log pred - log target| (a relative error: 1 m at 4 m weighs
     as much as 8 m at 32 m); ``inv_l1``: |f / pred - f / target| with f the 0.5 m floor (weighs the
-    nearest pixels most).
+    nearest pixels most); ``rel_l1``: |pred - target| / target, the AbsRel metric itself (an
+    error of a near pixel weighs more than a far one's, and predicting too far costs more than too
+    near: where a pixel is uncertain, the nearer guess is the cheaper one, as it is for a drone).
     """
     if kind == "l1":
         return (pred - target).abs().mean() / max_depth
     p, t = pred.clamp_min(LOSS_FLOOR_M), target.clamp_min(LOSS_FLOOR_M)
     if kind == "log_l1":
         return (p.log() - t.log()).abs().mean()
+    if kind == "rel_l1":
+        return ((p - t).abs() / t).mean()
     if kind == "inv_l1":
         return (LOSS_FLOOR_M / p - LOSS_FLOOR_M / t).abs().mean()
     raise ValueError(f"unknown depth loss {kind!r}; one of {', '.join(DEPTH_LOSSES)}")
 
 
+def gradient_loss(pred: torch.Tensor, target: torch.Tensor, scales: int = 4) -> torch.Tensor:
+    """Gradient matching on log depth (MiDaS, Ranftl et al. 2020): the mean |finite difference| of
+    the log-depth error R = log pred - log target along x and y, summed over ``scales`` scales (R
+    average-pooled by 1, 2, 4, 8). Zero where the error is a constant factor, large where an edge
+    is blurred or misplaced: it asks for depth discontinuities where the truth has them.
+
+    pred, target: (N, 1, H, W) metres.
+    """
+    r = pred.clamp_min(LOSS_FLOOR_M).log() - target.clamp_min(LOSS_FLOOR_M).log()
+    total = r.new_zeros(())
+    for _ in range(scales):
+        if min(r.shape[-2:]) < 2:
+            break
+        total = total + (r[..., :, 1:] - r[..., :, :-1]).abs().mean() + (r[..., 1:, :] - r[..., :-1, :]).abs().mean()
+        r = torch.nn.functional.avg_pool2d(r, 2)
+    return total
+
+
+def step_widths(rhos: tuple[float, ...], sampling: str, gen: torch.Generator) -> tuple[float, ...]:
+    """The widths one optimizer step trains, largest first: ``all`` of ``rhos``, or ``sandwich``:
+    the largest, the smallest and one of the others drawn with ``gen`` (every width of three or
+    fewer). On a CPU a narrow width costs nearly as much as a wide one (memory-bound layers at full
+    resolution), so the sandwich's three of four widths are 1.3x more steps in the same time."""
+    rhos = tuple(sorted(rhos, reverse=True))
+    if sampling == "all" or len(rhos) <= 3:
+        return rhos
+    if sampling != "sandwich":
+        raise ValueError(f"unknown width sampling {sampling!r}")
+    middle = rhos[1:-1]
+    return (rhos[0], middle[int(torch.randint(len(middle), (1,), generator=gen))], rhos[-1])
+
+
 def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Tensor, depth: torch.Tensor,
-               distill: bool = False, loss: str = "l1") -> dict[float, float]:
-    """One optimizer step: ``loss`` (see :func:`depth_loss`) summed over every width, largest first;
-    with ``distill`` every narrower width also learns the full width's prediction (in-place
-    distillation; with a fixed set of widths every step trains all of them, the largest and the
-    smallest included, which the sandwich rule asks for).
+               distill: bool = False, loss: str = "l1", rhos: tuple[float, ...] | None = None,
+               grad_weight: float = 0.0) -> dict[float, float]:
+    """One optimizer step: ``loss`` (see :func:`depth_loss`), plus ``grad_weight`` times
+    :func:`gradient_loss`, summed over the widths ``rhos`` (default: all of the network's), largest
+    first; with ``distill`` every narrower width also learns the widest one's prediction (in-place
+    distillation).
 
     Args:
         rgb: (N, 3, H, W) uint8 or float in [0, 255]; depth: (N, 1, H, W) metres.
 
     Returns:
-        the loss of each width.
+        the loss of each width trained.
     """
     net.train()
     opt.zero_grad(set_to_none=True)
     losses, teacher = {}, None
-    for rho in net.rhos:  # sorted largest first
+    for rho in sorted(rhos or net.rhos, reverse=True):
         net.set_width(rho)
         pred = net(rgb)
         value = depth_loss(pred, depth, loss, net.max_depth)
+        if grad_weight:
+            value = value + grad_weight * gradient_loss(pred, depth)
         if distill and teacher is not None:
             value = value + depth_loss(pred, teacher, loss, net.max_depth)
         value.backward()  # one backward per width keeps memory at one graph; gradients add up
@@ -100,6 +140,13 @@ def augment(rgb: torch.Tensor, depth: torch.Tensor, gen: torch.Generator) -> tup
     mean = rgb.mean(dim=(1, 2, 3), keepdim=True)
     rgb = ((rgb - mean) * gain + mean) * tint + offset
     return rgb.clamp(0, 255), depth
+
+
+def memory_format(choice: str) -> torch.memory_format:
+    """The training layout of ``mde.memory_format``; ``auto`` asks the CPU torch runs on."""
+    if choice == "auto":
+        choice = "channels_last" if torch.backends.cpu.get_cpu_capability().startswith("AVX512") else "contiguous"
+    return torch.channels_last if choice == "channels_last" else torch.contiguous_format
 
 
 def _batches(ds, batch_size: int, shuffle: bool, seed: int, limit: int = 0) -> DataLoader:
@@ -134,7 +181,7 @@ def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=
 def _calibration_batches(ds, cfg: MDEConfig, seed: int) -> list[torch.Tensor]:
     """The first ``cfg.bn_calibration_images`` training images of a fixed shuffle, not augmented."""
     loader = _batches(ds, cfg.batch_size, True, seed + 7919, cfg.bn_calibration_images)
-    return [b["rgb"].contiguous(memory_format=torch.channels_last) for b in loader]
+    return [b["rgb"].contiguous(memory_format=memory_format(cfg.memory_format)) for b in loader]
 
 
 def _selection_metric(loss: str) -> str:
@@ -159,6 +206,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
 
     from cadence_bullet.data.dataset import RGBDDataset
 
+    retain_freed_memory()  # 1.2-1.3x faster steps (cadence_bullet.malloc)
     dataset, out = Path(dataset), Path(out)
     train_ds, val_ds = RGBDDataset(dataset, "train"), RGBDDataset(dataset, "val")
     if len(train_ds) == 0 or len(val_ds) == 0:
@@ -195,8 +243,8 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         sched.load_state_dict(ck["scheduler"])
         state = {k: ck[k] for k in state}
         log(f"resuming {out} after epoch {state['epoch']}")
-    # channels-last: oneDNN's CPU convolutions train 1.33x faster here (python -m cadence_bullet.bench mde)
-    net = net.to(memory_format=torch.channels_last)
+    layout = memory_format(cfg.memory_format)
+    net = net.to(memory_format=layout)
     writer = SummaryWriter(str(out / "tb"))
     gen = torch.Generator()
     calibration = _calibration_batches(train_ds, cfg, seed) if cfg.bn_calibration_images else []
@@ -206,20 +254,21 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         gen.manual_seed(seed * 1000 + epoch)
         loader = _batches(train_ds, cfg.batch_size, True, seed * 1000 + epoch, cfg.max_train_images)
         sums = {r: 0.0 for r in net.rhos}
-        steps = 0
+        counts = {r: 0 for r in net.rhos}
         for batch in tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress,
                           leave=False):
-            rgb, depth = augment(batch["rgb"], batch["depth"], gen)
-            rgb = rgb.contiguous(memory_format=torch.channels_last)
-            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss).items():
+            rgb, depth = augment(batch["rgb"], batch["depth"], gen) if cfg.augment else (batch["rgb"], batch["depth"])
+            rgb = rgb.contiguous(memory_format=layout)
+            widths = step_widths(net.rhos, cfg.width_sampling, gen)
+            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight).items():
                 sums[r] += v
-            steps += 1
+                counts[r] += 1
         sched.step()
         if calibration:
             calibrate_batch_norm(net, calibration, net.rhos)
         val = evaluate(net, val_ds)
         val_loss = float(np.mean([v[_selection_metric(cfg.loss)] for v in val.values()]))
-        train_loss = {f"{r:g}": s / max(steps, 1) for r, s in sums.items()}
+        train_loss = {f"{r:g}": s / max(counts[r], 1) for r, s in sums.items()}
         for r, v in train_loss.items():
             writer.add_scalar(f"train/loss_rho{r}", v, epoch)
         for r, v in val.items():

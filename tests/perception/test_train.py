@@ -63,6 +63,9 @@ def test_depth_losses():
     assert float(depth_loss(p, t, "log_l1", 255.0)) == pytest.approx(np.log(2))  # relative: each pixel the same
     inv = float(depth_loss(p, t, "inv_l1", 255.0))
     assert inv == pytest.approx(0.5 * (0.5 + 0.125 + 0.005) / 3)  # the nearest pixel weighs most
+    assert float(depth_loss(p, t, "rel_l1", 255.0)) == pytest.approx(1.0)  # AbsRel: each pixel 100 % too far
+    # too far costs more than too near by the same factor: 2x too far is 1.0, 2x too near 0.5
+    assert float(depth_loss(t / 2, t, "rel_l1", 255.0)) == pytest.approx(0.5)
     # below the 0.5 m floor neither log nor inverse blows up
     assert np.isfinite(float(depth_loss(torch.zeros(1, 1, 1, 3), t, "log_l1", 255.0)))
     with pytest.raises(ValueError, match="unknown depth loss"):
@@ -71,15 +74,57 @@ def test_depth_losses():
         apply_overrides(get_preset("tiny"), {"mde": {"loss": "l2"}})
 
 
+def test_gradient_matching_sees_edges_not_scale():
+    from cadence_bullet.perception.train import gradient_loss
+
+    target = torch.full((2, 1, 16, 16), 40.0)
+    target[..., :, :8] = 5.0  # a wall at 5 m in front of the street at 40 m
+    assert float(gradient_loss(3.0 * target, target)) == pytest.approx(0.0, abs=1e-6)  # a constant factor
+    shifted = torch.roll(target, 2, dims=-1)  # the edge two pixels off
+    blurred = torch.nn.functional.avg_pool2d(target, 5, 1, 2, count_include_pad=False)
+    assert float(gradient_loss(shifted, target)) > 0.1
+    assert 0 < float(gradient_loss(blurred, target)) < float(gradient_loss(shifted, target))
+    with pytest.raises(ConfigError, match="mde.grad_weight"):
+        apply_overrides(get_preset("tiny"), {"mde": {"grad_weight": -1.0}})
+
+
 def test_the_best_epoch_is_chosen_on_the_metric_the_loss_weighs():
     from cadence_bullet.perception.train import _selection_metric
 
     assert _selection_metric("l1") == "rmse"  # the paper's loss: metres
-    assert _selection_metric("log_l1") == _selection_metric("inv_l1") == "abs_rel"
+    assert _selection_metric("log_l1") == _selection_metric("inv_l1") == _selection_metric("rel_l1") == "abs_rel"
+
+
+def test_sandwich_steps_train_the_largest_the_smallest_and_one_other():
+    from cadence_bullet.perception.train import step_widths
+
+    rhos = (0.25, 1.0, 0.125, 0.5)
+    gen = torch.Generator().manual_seed(0)
+    assert step_widths(rhos, "all", gen) == (1.0, 0.5, 0.25, 0.125)
+    drawn = [step_widths(rhos, "sandwich", gen) for _ in range(200)]
+    assert all(w[0] == 1.0 and w[2] == 0.125 and w[1] in (0.5, 0.25) for w in drawn)
+    middle = [w[1] for w in drawn]
+    assert 60 < middle.count(0.5) < 140  # each middle width about half the steps (binomial sd 7)
+    again = torch.Generator().manual_seed(0)
+    assert [step_widths(rhos, "sandwich", again) for _ in range(200)] == drawn  # seeded
+    assert step_widths((1.0, 1 / 32, 1 / 64), "sandwich", gen) == (1.0, 1 / 32, 1 / 64)  # three: all of them
+    with pytest.raises(ConfigError, match="mde.width_sampling"):
+        apply_overrides(get_preset("tiny"), {"mde": {"width_sampling": "random"}})
+
+
+def test_training_layout_follows_the_switch_and_the_cpu():
+    from cadence_bullet.perception.train import memory_format
+
+    assert memory_format("channels_last") is torch.channels_last
+    assert memory_format("contiguous") is torch.contiguous_format
+    wide = torch.backends.cpu.get_cpu_capability().startswith("AVX512")
+    assert memory_format("auto") is (torch.channels_last if wide else torch.contiguous_format)
+    with pytest.raises(ConfigError, match="mde.memory_format"):
+        apply_overrides(get_preset("tiny"), {"mde": {"memory_format": "nhwc"}})
 
 
 @pytest.mark.numerics
-@pytest.mark.parametrize("loss", ["l1", "log_l1", "inv_l1"])
+@pytest.mark.parametrize("loss", ["l1", "log_l1", "inv_l1", "rel_l1"])
 def test_every_loss_and_distillation_lower_every_widths_loss(loss):
     torch.manual_seed(0)
     net = SlimmableDepthNet(16, (1.0, 0.5))
