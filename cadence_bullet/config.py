@@ -238,9 +238,11 @@ class CacheConfig:
 
 
 DEPTH_LOSSES = ("l1", "log_l1", "inv_l1", "rel_l1")
-WIDTH_SAMPLING = ("all", "sandwich")
-MEMORY_FORMATS = ("auto", "channels_last", "contiguous")
 """The depth network's per-pixel losses (perception.train.depth_loss)."""
+WIDTH_SAMPLING = ("all", "sandwich")
+"""Which widths a training step trains (perception.train.step_widths)."""
+MEMORY_FORMATS = ("auto", "channels_last", "contiguous")
+"""Tensor layouts for training the depth network (perception.train.memory_format)."""
 
 
 @dataclass(frozen=True)
@@ -266,15 +268,18 @@ class MDEConfig:
     """Stop after this many epochs without a better validation loss (quick: never; the cosine schedule
     runs its course, and a noisy narrow width once stopped a run at epoch 6 of 11)."""
     loss: str = "log_l1"
-    """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth or
-    ``inv_l1`` on inverse depth (both weigh near range; perception.train.depth_loss)."""
+    """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth,
+    ``inv_l1`` on inverse depth or ``rel_l1``, the AbsRel itself (all three weigh near range;
+    perception.train.depth_loss). ``rel_l1`` was measured worse than ``log_l1`` (short budget, rho 1
+    AbsRel 0.298 against 0.248: it learns to guess near)."""
     augment: bool = False
     """Random horizontal flips and brightness/contrast/colour jitter of the training images (the
     network underfits its budget and the test images are rendered as the training ones: off for
     quick, rho 1 AbsRel 0.186 -> 0.180 in the short budget; the paper preset keeps them)."""
     grad_weight: float = 0.5
-    """Weight of the gradient-matching term on log depth beside ``loss`` (0: off;
-    perception.train.gradient_loss): sharp depth edges where the truth has them."""
+    """Weight of the gradient-matching term on log depth beside ``loss`` (0: off, the paper's;
+    perception.train.gradient_loss): sharp depth edges where the truth has them. Short budget, rho 1
+    AbsRel 0.248 -> 0.220, R2 without sky 0.44 -> 0.62; weight 1.0 was worse than 0.5."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"

@@ -1,8 +1,9 @@
-"""Train the slimmable depth network: every optimizer step sums the depth loss over all widths,
-largest first (optionally with in-place distillation from the full width), AdamW with weight
-decay, cosine learning rate, flips and colour jitter, every width's batch-norm statistics
-recomputed before each validation, early stopping, the best checkpoint as safetensors plus a JSON
-config, TensorBoard logs, resumable after a kill.
+"""Train the slimmable depth network: every optimizer step sums the depth loss (and optionally a
+gradient-matching term) over all widths or the sandwich rule's three, largest first (optionally with
+in-place distillation from the full width), AdamW with weight decay, cosine learning rate, optional
+flips and colour jitter, every width's batch-norm statistics recomputed before each validation,
+early stopping, the best checkpoint as safetensors plus a JSON config, TensorBoard logs, resumable
+after a kill.
 
 Output folder::
 

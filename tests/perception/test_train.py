@@ -1,5 +1,6 @@
 """Training on the tiny data set: the pieces work together, resume after a kill, evaluation."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -110,6 +111,19 @@ def test_sandwich_steps_train_the_largest_the_smallest_and_one_other():
     assert step_widths((1.0, 1 / 32, 1 / 64), "sandwich", gen) == (1.0, 1 / 32, 1 / 64)  # three: all of them
     with pytest.raises(ConfigError, match="mde.width_sampling"):
         apply_overrides(get_preset("tiny"), {"mde": {"width_sampling": "random"}})
+
+
+@pytest.mark.parametrize("on", [False, True])
+def test_augmentation_runs_only_where_switched_on(tiny_ds, tmp_path, monkeypatch, on):
+    import cadence_bullet.perception.train as train
+
+    calls = []
+    real = train.augment
+    monkeypatch.setattr(train, "augment", lambda *a: calls.append(1) or real(*a))
+    cfg = dataclasses.replace(get_preset("tiny").mde, epochs=1, max_train_images=8, bn_calibration_images=0,
+                              augment=on)
+    train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert len(calls) == (1 if on else 0)  # 8 images, batch 8: one step
 
 
 def test_training_layout_follows_the_switch_and_the_cpu():
