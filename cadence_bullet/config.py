@@ -292,7 +292,7 @@ class MDEConfig:
     memory_format: str = "auto"
     """Tensor layout for training: ``channels_last`` (oneDNN's convolutions: 1.33x faster on an
     AVX-512 CPU), ``contiguous`` (batch norm of few channels at full resolution is several times
-    cheaper: 1.1-1.25x faster per step on an AVX2 CPU), or ``auto``: channels-last where the CPU
+    cheaper: 1.1-1.33x faster per step on an AVX2 CPU), or ``auto``: channels-last where the CPU
     has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures both)."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""
