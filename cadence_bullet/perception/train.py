@@ -86,11 +86,11 @@ def step_widths(rhos: tuple[float, ...], sampling: str, gen: torch.Generator) ->
     the largest, the smallest and one of the others drawn with ``gen`` (every width of three or
     fewer). On a CPU a narrow width costs nearly as much as a wide one (memory-bound layers at full
     resolution), so the sandwich's three of four widths are 1.3x more steps in the same time."""
+    if sampling not in ("all", "sandwich"):
+        raise ValueError(f"unknown width sampling {sampling!r}")
     rhos = tuple(sorted(rhos, reverse=True))
     if sampling == "all" or len(rhos) <= 3:
         return rhos
-    if sampling != "sandwich":
-        raise ValueError(f"unknown width sampling {sampling!r}")
     middle = rhos[1:-1]
     return (rhos[0], middle[int(torch.randint(len(middle), (1,), generator=gen))], rhos[-1])
 
