@@ -280,6 +280,14 @@ class MDEConfig:
     """Weight of the gradient-matching term on log depth beside ``loss`` (0: off, the paper's;
     perception.train.gradient_loss): sharp depth edges where the truth has them. Short budget, rho 1
     AbsRel 0.248 -> 0.220, R2 without sky 0.44 -> 0.62; weight 1.0 was worse than 0.5."""
+    min_channels: int = 4
+    """Every hidden layer of configuration I keeps at least this many channels at any width (1: the
+    paper's ceil(rho * C), which at alpha 64 and rho 1/8 leaves one channel at full resolution;
+    configuration II, whose point is sizes 2 and 1, keeps the paper's rule). A floored width does
+    more work than a static network of size alpha * rho and is priced at the static size of equal
+    multiply-accumulates (perception.network.priced_size: quick's rho 1/4 and 1/8 at sizes 24.9 and
+    23.4). Short budget, rho 1/8 AbsRel 0.321 / 0.251 / 0.224 / 0.180 with floor 1 / 2 / 4 / 8
+    (priced sizes 8 / 12.6 / 23.4 / 45.6), rho 1 0.176 / 0.177 / 0.184 / 0.173."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
@@ -304,6 +312,7 @@ class MDEConfig:
         _check(len(self.rhos) > 0 and all(0 < r <= 1 for r in self.rhos), "mde.rhos must be in (0, 1]")
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
         _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
+        _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
         _check(self.lr > 0 and self.weight_decay >= 0 and min(self.max_train_images, self.bn_calibration_images) >= 0,
                "mde lr > 0, decay >= 0, image counts >= 0")
         _check(self.loss in DEPTH_LOSSES, f"mde.loss must be one of {', '.join(DEPTH_LOSSES)}, got {self.loss!r}")
@@ -673,7 +682,7 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
-                      grad_weight=0.0, augment=True),
+                      min_channels=1, grad_weight=0.0, augment=True),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -98,12 +98,13 @@ def claims_md(claims: list[dict]) -> str:
 
 def depth_md(depth: dict[str, dict]) -> str:
     """Every depth network's test scores per width."""
-    lines = ["| network | size (alpha x rho) | R2 | R2 without sky | AbsRel | delta < 1.25 | near AbsRel |",
-             "|---|---|---|---|---|---|---|"]
+    from cadence_bullet.perception.experiments import network_size
+
+    lines = ["| network | size (alpha x rho; floored: equal work) | R2 | R2 without sky | AbsRel | delta < 1.25 | "
+             "near AbsRel |", "|---|---|---|---|---|---|---|"]
     for name, m in depth.items():
-        alpha = m.get("alpha")
         for rho, s in sorted(m["test"].items(), key=lambda kv: -float(kv[0])):
-            size = f"{alpha * float(rho):g}" if alpha else rho
+            size = f"{network_size(m, rho):.3g}" if m.get("alpha") else rho
             lines.append(f"| {name} | {size} | {s['r2']:.4f} | {s['r2_no_sky']:.3f} | {s['abs_rel']:.3f} | "
                          f"{s['delta1']:.3f} | {s['near_abs_rel']:.3f} |")
     return "\n".join(lines) + "\n"

@@ -36,6 +36,16 @@ def run(seed: int = 7, log=print) -> dict:
             log(f"{preset:5s} {cam.width_px}x{cam.height_px} {key:20s} {a:7.2f} ms   static alpha={int(alpha * r):<3d} "
                 f"{b:7.2f} ms   overhead {a / b:.2f}x")
     out["slim_overhead_max"] = max(out["slim_overhead"].values())
+    # the quick preset's channel floor: its narrow widths do the work of a larger static network
+    q = get_preset("quick")
+    cam = q.camera
+    floored = SlimmableDepthNet(q.mde.alpha, q.mde.rhos, q.mde.max_depth_m, q.mde.min_channels)
+    images = benchmark_images(None, 8, cam.height_px, cam.width_px, seed)
+    res = benchmark([(floored, r) for r in q.mde.rhos], images, warmup=5, repeats=5, seed=seed)
+    out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
+                                 for r, m in zip(q.mde.rhos, res, strict=True)}
+    log(f"quick, channel floor {q.mde.min_channels}: " + ", ".join(f"{k} {v:.2f} ms"
+                                                                   for k, v in out["latency_ms_floored"].items()))
 
     # training throughput: the quick recipe (its batch, loss, gradient term and width sampling), first with
     # glibc's default malloc, then with freed memory retained (what train_mde sets; it cannot be undone in a
@@ -51,7 +61,7 @@ def run(seed: int = 7, log=print) -> dict:
     auto = "channels_last" if memory_format("auto") is torch.channels_last else "contiguous"
 
     def images_per_s(layout: torch.memory_format) -> float:
-        net = SlimmableDepthNet(*SHAPES["quick"]).to(memory_format=layout)
+        net = SlimmableDepthNet(q.alpha, q.rhos, q.max_depth_m, q.min_channels).to(memory_format=layout)
         opt = torch.optim.AdamW(net.parameters(), 1e-3)
         xs = x.contiguous(memory_format=layout)
 

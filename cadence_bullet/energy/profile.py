@@ -45,15 +45,16 @@ class EnergyProfile:
     energy_mJ: tuple[float | None, ...]
     path: str = ""
 
-    def cost(self, alpha: float, rho: float) -> Cost:
-        """Cost of one forward pass of a network of size alpha * rho.
+    def cost(self, alpha: float, rho: float, size: float | None = None) -> Cost:
+        """Cost of one forward pass of a network of size alpha * rho (or of ``size``, where a
+        channel floor makes a width do more work: perception.network.priced_size).
 
         Raises:
             ValueError: the size lies outside the table.
         """
         if rho == 0:
             return Cost(0.0, 0.0, 0.0, acquired=False)
-        size = alpha * rho
+        size = alpha * rho if size is None else float(size)
         lo, hi = self.sizes[0], self.sizes[-1]
         if not lo * (1 - 1e-9) <= size <= hi * (1 + 1e-9):
             raise ValueError(f"network size {size:g} (alpha {alpha:g} x rho {rho:g}) is outside the profile "

@@ -98,7 +98,9 @@ def plan_experiment(cfg: Preset, out: str | Path | None = None) -> Plan:
     families = set(e.policies)
     models = [DepthModel("slim-I", m, out / "models" / "slim-I")]
     if "adaptive_II" in families:
-        models.append(DepthModel("slim-II", dataclasses.replace(m, rhos=tuple(e.rhos_ii)), out / "models" / "slim-II"))
+        # configuration II keeps the paper's channel rule: its point is the sizes 2 and 1
+        slim_ii = dataclasses.replace(m, rhos=tuple(e.rhos_ii), min_channels=1)
+        models.append(DepthModel("slim-II", slim_ii, out / "models" / "slim-II"))
     if "static_networks" in families:
         models += [DepthModel(f"static-{a}", dataclasses.replace(m, alpha=a, rhos=(1.0,)),
                               out / "models" / f"static-{a}") for a in static_sizes(m.alpha)]

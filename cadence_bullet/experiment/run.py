@@ -128,8 +128,8 @@ def _depth_figures(plan: Plan, depth: dict[str, dict]) -> None:
     from cadence_bullet.fsutil import atomic_write_bytes
     from cadence_bullet.perception.experiments import depth_examples_png, r2_curves_png
 
-    results = {m.name: {"alpha": m.mde.alpha, "rhos": list(m.mde.rhos), "test": depth[m.name]["test"]}
-               for m in plan.models}
+    results = {m.name: {"alpha": m.mde.alpha, "rhos": list(m.mde.rhos), "test": depth[m.name]["test"],
+                        "priced_size": depth[m.name]["priced_size"]} for m in plan.models}
     report = plan.out / "report"
     atomic_write_bytes(report / "depth_r2_curves.png", r2_curves_png(results))
     atomic_write_bytes(report / "depth_examples.png",
@@ -163,6 +163,7 @@ def _setup(plan: Plan) -> str:
 def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     from cadence_bullet.analysis.claims import paper_claims, study_page
     from cadence_bullet.analysis.report import nav_report
+    from cadence_bullet.perception.train import model_spec
 
     cfg, seconds = plan.cfg, {}
     started = time.perf_counter()
@@ -214,7 +215,8 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     if not all(Path(r, "test.json").is_file() for r in runs):
         raise DatasetError(f"{plan.out}: some trials left no test.json")
     report = nav_report(runs, plan.out / "report")
-    depth = {m.name: {**json.loads((m.folder / "metrics.json").read_text()), "alpha": m.mde.alpha}
+    depth = {m.name: {**json.loads((m.folder / "metrics.json").read_text()), "alpha": m.mde.alpha,
+                      "priced_size": {f"{r:g}": model_spec(m.folder).priced_size(r) for r in m.mde.rhos}}
              for m in plan.models}
     claims = paper_claims(report["headline"], report["path_union"], depth)
     record["claims"] = claims

@@ -50,11 +50,14 @@ def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndar
 class _Perception:
     """``perceive`` and ``cost`` over a backend's ``depth_cm`` (see the module docstring)."""
 
-    def _init_perception(self, cfg: Preset, ground_truth: bool) -> None:
+    def _init_perception(self, cfg: Preset, ground_truth: bool, priced_sizes: dict[str, float] | None = None) -> None:
+        """``priced_sizes``: the network size each width (by f"{rho:g}") is priced at, where it is
+        not alpha * rho (a channel floor: perception.network.priced_size)."""
         from cadence_bullet.energy.profile import load_profile
 
         self.policy_hw = (cfg.nav.policy_height_px, cfg.nav.policy_width_px)
         self.profile = load_profile(cfg.energy.profile)
+        self.priced_sizes = dict(priced_sizes or {})
         self._costs: dict[float, tuple[float, float, bool]] = {}
 
     def cost(self, rho: float) -> tuple[float, float, bool]:
@@ -63,7 +66,7 @@ class _Perception:
             if self.ground_truth:
                 self._costs[rho] = (0.0, 0.0, True)  # the rendered depth: no network runs
             else:
-                c = self.profile.cost(self.alpha, rho)
+                c = self.profile.cost(self.alpha, rho, self.priced_sizes.get(f"{rho:g}"))
                 self._costs[rho] = ((c.energy_mJ or 0.0), c.latency_ms, c.acquired)
         return self._costs[rho]
 
@@ -110,7 +113,7 @@ class CacheBackend(_Perception):
                               "(run cadence mde predict first)")
         else:
             self.alpha = preds[self.model_sha]["alpha"]
-        self._init_perception(cfg, ground_truth)
+        self._init_perception(cfg, ground_truth, {} if ground_truth else preds[self.model_sha].get("priced_size"))
         self._maps: dict[tuple[int, float], np.ndarray] = {}
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:
@@ -171,8 +174,10 @@ class LiveBackend(_Perception):
             from cadence_bullet.perception.train import load_model, model_spec
 
             self.net = load_model(model_dir)
-            self.alpha = model_spec(model_dir).alpha
-        self._init_perception(cfg, ground_truth)
+            spec = model_spec(model_dir)
+            self.alpha = spec.alpha
+            priced = {f"{r:g}": spec.priced_size(r) for r in spec.rhos}
+        self._init_perception(cfg, ground_truth, None if ground_truth else priced)
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:
         self.drone.place(ix, iy, heading)

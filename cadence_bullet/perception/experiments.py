@@ -22,7 +22,7 @@ import torch
 from cadence_bullet.config import ExperimentConfig, MDEConfig
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 from cadence_bullet.perception.metrics import NEAR_RANGE_M
-from cadence_bullet.perception.train import evaluate, load_model, train_mde
+from cadence_bullet.perception.train import evaluate, load_model, model_spec, train_mde
 
 REPORTED = ("r2", "r2_no_sky", "abs_rel", "rmse", "delta1", "near_abs_rel", "near_delta1", "near_m")
 """The metrics (perception.metrics.DepthMetrics) kept per width in results.json and the table."""
@@ -44,7 +44,7 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
     statics = static_sizes(base.alpha) if statics is None else statics
     runs = {f"static-{a}": dataclasses.replace(base, alpha=a, rhos=(1.0,)) for a in statics}
     runs["slim-I"] = base
-    runs["slim-II"] = dataclasses.replace(base, rhos=tuple(rhos_ii))
+    runs["slim-II"] = dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1)
     test = RGBDDataset(dataset, "test")
     subset = torch.utils.data.Subset(test, np.linspace(0, len(test) - 1, min(n_test, len(test))).astype(int).tolist())
     results = {}
@@ -58,10 +58,12 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
         else:
             metrics = evaluate(load_model(folder), subset)
             atomic_write_json(metrics_path, metrics)
+        spec = model_spec(folder)
         results[name] = {"alpha": cfg.alpha, "rhos": list(cfg.rhos), "best_epoch": r["best_epoch"],
+                         "priced_size": {rho: spec.priced_size(float(rho)) for rho in metrics},
                          "test": {rho: {k: m[k] for k in REPORTED}
                                   for rho, m in metrics.items()}}
-        log(f"{name}: " + ", ".join(f"size {cfg.alpha * float(rho):g} R2 {m['r2']:.4f}"
+        log(f"{name}: " + ", ".join(f"size {network_size(results[name], rho):g} R2 {m['r2']:.4f}"
                                     for rho, m in metrics.items()))
     atomic_write_json(out / "results.json", {"n_test": len(subset), "epochs": epochs,
                                              "max_train_images": max_train_images, "runs": results})
@@ -72,9 +74,16 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
     return results
 
 
+def network_size(res: dict, rho: str | float) -> float:
+    """The size one width of a trained network is priced at: alpha x rho, or with a channel floor
+    the static size of equal work (perception.network.priced_size); results.json files from before
+    the floor hold alpha x rho only."""
+    return float(res.get("priced_size", {}).get(f"{float(rho):g}", res["alpha"] * float(rho)))
+
+
 def _points(res: dict, key: str) -> tuple[list[float], list[float]]:
-    """(sizes alpha x rho, values of ``key``) of one trained network, by size."""
-    pts = sorted((res["alpha"] * float(rho), m[key]) for rho, m in res["test"].items())
+    """(priced sizes, values of ``key``) of one trained network, by size."""
+    pts = sorted((network_size(res, rho), m[key]) for rho, m in res["test"].items())
     return [p[0] for p in pts], [p[1] for p in pts]
 
 
@@ -113,7 +122,7 @@ def r2_curves_png(results: dict) -> bytes:
             pad = 0.06 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-3)
             ax.set_ylim(lo - pad, hi + pad)
         ax.set_xscale("log", base=2)
-        ax.set_xlabel("network size alpha x rho")
+        ax.set_xlabel("network size (alpha x rho; floored widths: the static size of equal work)")
         ax.set_ylabel(ylabel)
         ax.set_title(title.format(near=near), fontsize=9)
         ax.grid(True, alpha=0.3)
@@ -124,11 +133,11 @@ def r2_curves_png(results: dict) -> bytes:
 
 
 def _table(results: dict) -> str:
-    lines = ["| network | size (alpha x rho) | test R2 | R2 without sky | AbsRel | RMSE [m] | delta1 | "
+    lines = ["| network | priced size | test R2 | R2 without sky | AbsRel | RMSE [m] | delta1 | "
              f"AbsRel < {NEAR_RANGE_M:g} m | delta1 < {NEAR_RANGE_M:g} m |", "|---|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         for rho, m in sorted(r["test"].items(), key=lambda kv: -float(kv[0])):
-            lines.append(f"| {name} (rho {float(rho):g}) | {r['alpha'] * float(rho):g} | {m['r2']:.4f} | "
+            lines.append(f"| {name} (rho {float(rho):g}) | {network_size(r, rho):.3g} | {m['r2']:.4f} | "
                          f"{m['r2_no_sky']:.4f} | {m['abs_rel']:.3f} | {m['rmse']:.2f} | {m['delta1']:.3f} | "
                          f"{m['near_abs_rel']:.3f} | {m['near_delta1']:.3f} |")
     return "\n".join(lines) + "\n"
@@ -152,7 +161,8 @@ def _finding(results: dict, alpha: int, epochs: int, max_train_images: int) -> s
              f"{verdict(slim_ii['1']['r2'] < slim_i['1']['r2'])} here."]
     for name, res in (("I", slim_i), ("II", slim_ii)):
         lines.append(f"Configuration {name} per size: " + "; ".join(
-            f"{alpha * float(rho):g}: R2 {m['r2']:.4f}, AbsRel {m['abs_rel']:.3f}, near AbsRel {m['near_abs_rel']:.3f}"
+            f"rho {float(rho):g} (size {network_size(results['slim-' + name], rho):.3g}): R2 {m['r2']:.4f}, "
+            f"AbsRel {m['abs_rel']:.3f}, near AbsRel {m['near_abs_rel']:.3f}"
             for rho, m in sorted(res.items(), key=lambda kv: -float(kv[0]))) + ".")
     return "\n".join(lines) + "\n"
 
@@ -173,7 +183,7 @@ def depth_examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
     for name in ("slim-I", "slim-II"):
         if name in results:
             r = results[name]
-            families.append((f"slimmable {name[5:]}", [(name, float(rho), r["alpha"] * float(rho))
+            families.append((f"slimmable {name[5:]}", [(name, float(rho), network_size(r, rho))
                                                        for rho in sorted(r["rhos"], reverse=True)]))
     families = [(family, cols) for family, cols in families if cols]  # a study without static networks
     models = {name: load_model(out / name) for _, cols in families for name, _, _ in cols}
@@ -197,7 +207,7 @@ def depth_examples_png(out: Path, results: dict, test, n: int = 2) -> bytes:
                     net.set_width(rho)
                     pred = net(rgb[None])[0, 0].numpy()
                     image = row[c].imshow(np.clip(pred, 1.0, max_depth), cmap="turbo_r", norm=norm)
-                    row[c].set_title(f"{family.split()[0]} {size:g}", fontsize=7)
+                    row[c].set_title(f"{family.split()[0]} {size:.3g}", fontsize=7)
     axes[0, 0].set_title("RGB", fontsize=7)
     axes[0, 1].set_title("ground truth", fontsize=7)
     for ax in axes.ravel():

@@ -7,6 +7,11 @@ features of equal width; head Conv3x3 (a/8) + Conv1x1 -> 1, sigmoid, times max_d
 batch norm + SELU after every hidden layer. At width rho every hidden layer keeps its first
 ceil(rho * C) channels; the RGB input and the depth output keep theirs. A static network is the
 same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
+
+``min_channels`` > 1 (not the paper's) keeps at least that many channels in every hidden layer: at
+alpha 64 and rho 1/8 the paper's rule leaves one channel at full resolution. Such a width does
+more work than a static network of size alpha * rho; :func:`priced_size` gives the static size of
+equal multiply-accumulates, the size an energy profile prices it at.
 """
 
 from __future__ import annotations
@@ -28,31 +33,38 @@ class SlimmableDepthNet(nn.Module):
         alpha: static width constant (the widest hidden layers have alpha channels); >= 8.
         rhos: widths the network is trained for, each in (0, 1].
         max_depth: depth of the sigmoid's upper end, metres.
+        min_channels: every hidden layer keeps at least this many channels at any width (1: the
+            paper's ceil(rho * C)).
 
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
-    def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0):
+    def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
+                 min_channels: int = 1):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
         rhos = tuple(sorted({float(r) for r in rhos}, reverse=True))
         if not rhos or not all(0.0 < r <= 1.0 for r in rhos):
             raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
+        if int(min_channels) < 1:
+            raise ValueError(f"min_channels {min_channels} must be >= 1")
         self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
+        self.min_channels = m = int(min_channels)
         a = self.alpha
-        bn = lambda c: SwitchableBatchNorm2d(c, rhos)  # noqa: E731
+        bn = lambda c: SwitchableBatchNorm2d(c, rhos, m)  # noqa: E731
         enc = [3, a // 8, a // 4, a // 2, a]
-        self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0) for i in range(4)])
+        self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0, min_channels=m)
+                                  for i in range(4)])
         self.enc_bn = nn.ModuleList([bn(c) for c in enc[1:]])
-        self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d) for d in (2, 4, 2)])
+        self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d, min_channels=m) for d in (2, 4, 2)])
         self.mid_bn = nn.ModuleList([bn(a) for _ in range(3)])
         dec = [a, a // 2, a // 4, a // 8, a // 8]
-        self.dec = nn.ModuleList([SlimConvTranspose2d(dec[i], dec[i + 1], 4, 2, 1) for i in range(4)])
+        self.dec = nn.ModuleList([SlimConvTranspose2d(dec[i], dec[i + 1], 4, 2, 1, min_channels=m) for i in range(4)])
         self.dec_bn = nn.ModuleList([bn(c) for c in dec[1:]])
-        self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1)
+        self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
         self.head_bn = bn(a // 8)
-        self.out = SlimConv2d(a // 8, 1, 1, slim_out=False)
+        self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
         self.act = nn.SELU()
         self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
         self.register_buffer("std", torch.tensor(RGB_STD).view(1, 3, 1, 1) * 255.0)
@@ -86,16 +98,17 @@ class SlimmableDepthNet(nn.Module):
         return d[:, :, :h, :w]
 
     def config(self) -> dict:
-        return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth}
+        return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
+                "min_channels": self.min_channels}
 
 
-def macs(alpha: int, rho: float, height: int, width: int) -> int:
+def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
     from cadence_bullet.perception.slim import active
 
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
-    c = lambda ch: active(ch, rho)  # noqa: E731
+    c = lambda ch: active(ch, rho, min_channels)  # noqa: E731
     total, chans = 0, [3, c(a // 8), c(a // 4), c(a // 2), c(a)]
     for i in range(4):
         total += (h >> (i + 1)) * (w >> (i + 1)) * chans[i] * chans[i + 1] * 16
@@ -105,6 +118,24 @@ def macs(alpha: int, rho: float, height: int, width: int) -> int:
         total += (h >> (4 - i)) * (w >> (4 - i)) * dec[i] * dec[i + 1] * 16
     total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8))
     return int(total)
+
+
+def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128) -> float:
+    """The network size an energy profile prices width rho at: alpha * rho under the paper's rule
+    (``min_channels`` 1); with a channel floor, the size of the static network (rho 1) of equal
+    multiply-accumulates, log-linear between the static sizes alpha / 2^k (never below alpha * rho).
+    The image size sets where the floor's full-resolution layers weigh in (quick's 72 x 128 by default)."""
+    nominal = alpha * rho
+    if min_channels <= 1 or rho == 0:
+        return nominal
+    target = macs(alpha, rho, height, width, min_channels)
+    sizes = [alpha / 2**k for k in range(12) if alpha / 2**k >= 1]  # static sizes, largest first
+    work = [macs(max(round(s), 1), 1.0, height, width) for s in sizes]
+    for big, small, w_big, w_small in zip(sizes, sizes[1:], work, work[1:], strict=False):
+        if w_small <= target <= w_big:
+            t = math.log(target / w_small) / math.log(w_big / w_small) if w_big > w_small else 0.0
+            return max(nominal, small * (big / small) ** t)
+    return max(nominal, sizes[-1] if target < work[-1] else float(alpha))
 
 
 @torch.no_grad()

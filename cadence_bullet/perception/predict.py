@@ -84,6 +84,7 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
                     1, progress, total=len(cache.manifest["chunks"]), done=len(cache.manifest["chunks"]) - len(todo),
                     desc="predict", unit="chunk")
     info = {"model": str(Path(model_dir).resolve()), "model_sha256_16": model_sha, "rhos": list(spec.rhos),
-            "arrays": names, "alpha": spec.alpha, "unit": "cm"}
+            "arrays": names, "alpha": spec.alpha, "min_channels": spec.min_channels,
+            "priced_size": {f"{r:g}": spec.priced_size(r) for r in spec.rhos}, "unit": "cm"}
     cache.register_predictions(model_sha, info)
     return {**info, "chunks_predicted_now": done}

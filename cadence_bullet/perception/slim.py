@@ -1,5 +1,6 @@
 """Slimmable layers (Yu et al. 2018): convolutions that run on the first ceil(rho * C) channels of
-their weights, and switchable batch norm with one BatchNorm per width.
+their weights (optionally never fewer than a floor), and switchable batch norm with one BatchNorm
+per width.
 
 ``set_width(model, rho)`` sets the width of every slimmable layer in a model at once.
 """
@@ -13,23 +14,24 @@ import torch.nn.functional as F
 from torch import nn
 
 
-def active(channels: int, rho: float) -> int:
-    """Channels kept at width rho: ceil(rho * C), at least 1."""
-    return max(1, math.ceil(rho * channels - 1e-9))
+def active(channels: int, rho: float, floor: int = 1) -> int:
+    """Channels kept at width rho: ceil(rho * C), at least ``floor`` (and at most C)."""
+    return min(max(channels, 1), max(1, floor, math.ceil(rho * channels - 1e-9)))
 
 
 class _Slim(nn.Module):
     """Mixin: a layer whose active input/output channel counts follow the model's width."""
 
-    def __init__(self, slim_in: bool, slim_out: bool):
+    def __init__(self, slim_in: bool, slim_out: bool, min_channels: int = 1):
         super().__init__()
         self.slim_in = slim_in
         self.slim_out = slim_out
+        self.min_channels = int(min_channels)
         self.rho = 1.0
 
     def _counts(self, in_ch: int, out_ch: int) -> tuple[int, int]:
-        return (active(in_ch, self.rho) if self.slim_in else in_ch,
-                active(out_ch, self.rho) if self.slim_out else out_ch)
+        return (active(in_ch, self.rho, self.min_channels) if self.slim_in else in_ch,
+                active(out_ch, self.rho, self.min_channels) if self.slim_out else out_ch)
 
     def _sliced(self, weight: torch.Tensor, bias: torch.Tensor, w_index: tuple, o: int):
         """The active part of the weights; at inference a contiguous copy is kept per width, so
@@ -46,25 +48,29 @@ class _Slim(nn.Module):
 
 
 class SlimConv2d(_Slim):
-    """Conv2d over the first ceil(rho * C) channels; ``slim_in=False`` for the input layer (RGB),
-    ``slim_out=False`` for the output layer."""
+    """Conv2d over the first ceil(rho * C) channels (at least ``min_channels``); ``slim_in=False``
+    for the input layer (RGB), ``slim_out=False`` for the output layer."""
 
     def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
-                 dilation: int = 1, slim_in: bool = True, slim_out: bool = True):
-        super().__init__(slim_in, slim_out)
+                 dilation: int = 1, slim_in: bool = True, slim_out: bool = True, min_channels: int = 1):
+        super().__init__(slim_in, slim_out, min_channels)
         self.conv = nn.Conv2d(in_ch, out_ch, kernel_size, stride, padding, dilation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         c = self.conv
         i, o = self._counts(c.in_channels, c.out_channels)
         w, b = self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
+        if o == 1 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
+            # a weighted sum of channels (the depth head): oneDNN's 1x1 convolution to one channel
+            # costs 1.7x (8 inputs) to 8x (1 input) as much, forward and backward, on a CPU
+            return (x * w.view(1, i, 1, 1)).sum(1, keepdim=True) + b.view(1, 1, 1, 1)
         return F.conv2d(x, w, b, c.stride, c.padding, c.dilation)
 
 
 class SlimConvTranspose2d(_Slim):
     def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
-                 slim_in: bool = True, slim_out: bool = True):
-        super().__init__(slim_in, slim_out)
+                 slim_in: bool = True, slim_out: bool = True, min_channels: int = 1):
+        super().__init__(slim_in, slim_out, min_channels)
         self.conv = nn.ConvTranspose2d(in_ch, out_ch, kernel_size, stride, padding)
 
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:
@@ -76,12 +82,13 @@ class SlimConvTranspose2d(_Slim):
 
 
 class SwitchableBatchNorm2d(nn.Module):
-    """One BatchNorm2d per width of ``rhos``; each keeps its own statistics."""
+    """One BatchNorm2d per width of ``rhos`` (over that width's channels, at least
+    ``min_channels``); each keeps its own statistics."""
 
-    def __init__(self, channels: int, rhos: tuple[float, ...]):
+    def __init__(self, channels: int, rhos: tuple[float, ...], min_channels: int = 1):
         super().__init__()
         self.rhos = tuple(float(r) for r in rhos)
-        self.bns = nn.ModuleList([nn.BatchNorm2d(active(channels, r)) for r in self.rhos])
+        self.bns = nn.ModuleList([nn.BatchNorm2d(active(channels, r, min_channels)) for r in self.rhos])
         self.rho = max(self.rhos)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

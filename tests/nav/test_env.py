@@ -284,3 +284,21 @@ def test_shaping_adds_the_potential_difference_in_training_only(nav_data):
     for env in (plain, shaped):
         env.reset(options={"split": "val", "index": 0})
     assert [plain.step(0)[1] for _ in range(3)] == [shaped.step(0)[1] for _ in range(3)]
+
+
+def test_a_floored_width_is_priced_at_the_static_size_of_equal_work(env, nav_data):
+    from cadence_bullet.data.cache import Cache
+    from cadence_bullet.perception.train import model_spec
+
+    cache, _, cfg = nav_data
+    spec = model_spec(cache.parent / "model")
+    assert spec.min_channels == cfg.mde.min_channels > 1  # the tiny preset trains with the quick floor
+    info = Cache(cache).manifest["predictions"][env.backend.model_sha]
+    assert info["priced_size"] == {f"{r:g}": spec.priced_size(r) for r in spec.rhos}
+    n_motion = env.n_motion
+    env.reset(seed=0)
+    k = list(cfg.nav.rhos).index(0.125)  # the narrowest width: its small layers are floored at tiny's alpha 16
+    *_, step = env.step(k * n_motion)
+    priced = env.backend.profile.cost(env.alpha, 0.125, spec.priced_size(0.125)).energy_mJ
+    assert spec.priced_size(0.125) > env.alpha * 0.125
+    assert step["energy_mJ"] == pytest.approx(priced) and priced > env.backend.profile.cost(env.alpha, 0.125).energy_mJ

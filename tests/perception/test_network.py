@@ -1,8 +1,10 @@
+import math
+
 import numpy as np
 import pytest
 import torch
 
-from cadence_bullet.perception.network import SlimmableDepthNet, macs, predict_depth
+from cadence_bullet.perception.network import SlimmableDepthNet, macs, predict_depth, priced_size
 from cadence_bullet.perception.slim import SlimConv2d, SwitchableBatchNorm2d, active, set_width
 
 RHOS = (1.0, 0.5, 0.25, 0.125)
@@ -117,3 +119,44 @@ def test_width_helpers():
     set_width(torch.nn.Sequential(conv, bn), 0.5)
     assert conv(torch.zeros(1, 4, 5, 5)).shape == (1, 4, 5, 5)
     assert macs(64, 0.5, 72, 128) < macs(64, 1.0, 72, 128) / 3
+
+
+def test_channel_floor_keeps_every_hidden_layer_at_least_that_wide():
+    assert [active(64, 1 / 8, 4), active(8, 1 / 8, 4), active(2, 1 / 8, 4), active(8, 1.0, 4)] == [8, 4, 2, 8]
+    paper, floored = SlimmableDepthNet(64, RHOS), SlimmableDepthNet(64, RHOS, min_channels=4)
+    k = RHOS.index(0.125)
+    assert paper.head_bn.bns[k].num_features == 1 and floored.head_bn.bns[k].num_features == 4
+    x = torch.zeros(2, 3, 36, 64, dtype=torch.uint8)
+    floored.eval().set_width(0.125)
+    assert floored(x).shape == (2, 1, 36, 64)
+    assert floored.config()["min_channels"] == 4
+    with pytest.raises(ValueError, match="min_channels"):
+        SlimmableDepthNet(64, RHOS, min_channels=0)
+    # the floor changes nothing at full width, and adds work only where ceil(rho * C) < floor
+    assert macs(64, 1.0, 72, 128, 4) == macs(64, 1.0, 72, 128)
+    assert macs(64, 0.5, 72, 128, 4) == macs(64, 0.5, 72, 128)
+    assert macs(64, 0.125, 72, 128, 4) > 4 * macs(64, 0.125, 72, 128)
+
+
+def test_priced_size_is_the_static_size_of_equal_work():
+    assert [priced_size(64, r) for r in RHOS] == [64 * r for r in RHOS]  # the paper's rule: alpha * rho
+    sizes = [priced_size(64, r, 4) for r in RHOS]
+    assert sizes[:2] == [64.0, 32.0]  # no layer of rho 1 or 1/2 is below 4 channels
+    assert 16 < sizes[3] < sizes[2] < 32  # floored rho 1/8 and 1/4 do work between static 16's and 32's
+    # the priced size's static network does the floored width's work: log-linear between the two
+    # neighbouring static sizes, so a 15 % margin covers the interpolation (MACs grow about as size^2)
+    static_16, static_32 = macs(16, 1.0, 72, 128), macs(32, 1.0, 72, 128)
+    t = math.log(sizes[3] / 16) / math.log(2)
+    assert static_16 * (static_32 / static_16) ** t == pytest.approx(macs(64, 0.125, 72, 128, 4), rel=1e-9)
+    assert priced_size(64, 0.0, 4) == 0.0
+
+
+def test_one_channel_head_matches_a_convolution():
+    conv = SlimConv2d(8, 1, 1, slim_out=False)
+    x = torch.randn(2, 8, 9, 11)
+    for rho in (1.0, 0.25):
+        conv.rho = rho
+        i = active(8, rho)
+        want = torch.nn.functional.conv2d(x[:, :i], conv.conv.weight[:, :i], conv.conv.bias)
+        # float32 sums in another order: a few ulps of values of order 1
+        torch.testing.assert_close(conv(x[:, :i]), want, rtol=1e-5, atol=1e-5)

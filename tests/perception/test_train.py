@@ -13,8 +13,8 @@ from cadence_bullet.config import apply_overrides, get_preset
 from cadence_bullet.data.collect import collect_rgbd
 from cadence_bullet.errors import ConfigError
 from cadence_bullet.perception.metrics import DepthMetrics
-from cadence_bullet.perception.network import SlimmableDepthNet
-from cadence_bullet.perception.train import load_model, train_mde, train_step
+from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
+from cadence_bullet.perception.train import load_model, model_spec, train_mde, train_step
 from cadence_bullet.world.build import generate_world
 
 
@@ -217,6 +217,19 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
+def test_a_model_folder_from_before_the_channel_floor_reads_as_the_papers_rule(tiny_ds, tmp_path):
+    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1})
+    first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
+    path = tmp_path / "m" / "config.json"
+    old = json.loads(path.read_text())
+    del old["network"]["min_channels"], old["train"]["min_channels"]  # as written before the floor
+    path.write_text(json.dumps(old))
+    assert model_spec(tmp_path / "m").min_channels == 1 and load_model(tmp_path / "m").min_channels == 1
+    assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
+    with pytest.raises(Exception, match="other settings"):  # a floor it was not trained with
+        train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, {"min_channels": 2}), progress=False)
+
+
 @pytest.mark.numerics
 def test_predictions_in_the_cache_equal_running_the_model(tiny_ds, tiny_world, tmp_path):
     from cadence_bullet.data.cache import Cache, build_cache
@@ -260,3 +273,10 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     for f in ("r2_curves.png", "depth_examples.png", "r2_table.md", "finding.md", "results.json"):
         assert (tmp_path / "x" / f).stat().st_size > 100, f
     assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
+    # configuration I keeps the preset's channel floor, priced as the static size of equal work;
+    # configuration II the paper's rule (its point is sizes 2 and 1), priced at alpha x rho
+    assert base.min_channels > 1
+    slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
+    assert slim_i["1"] == 16 and slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64) > 2
+    assert slim_ii == {"1": 16, "0.03125": 0.5, "0.015625": 0.25}
+    assert f"| slim-I (rho 0.125) | {slim_i['0.125']:.3g} |" in (tmp_path / "x" / "r2_table.md").read_text()
