@@ -63,7 +63,7 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
                          "priced_size": {rho: spec.priced_size(float(rho)) for rho in metrics},
                          "test": {rho: {k: m[k] for k in REPORTED}
                                   for rho, m in metrics.items()}}
-        log(f"{name}: " + ", ".join(f"size {network_size(results[name], rho):g} R2 {m['r2']:.4f}"
+        log(f"{name}: " + ", ".join(f"size {network_size(results[name], rho):.3g} R2 {m['r2']:.4f}"
                                     for rho, m in metrics.items()))
     atomic_write_json(out / "results.json", {"n_test": len(subset), "epochs": epochs,
                                              "max_train_images": max_train_images, "runs": results})
@@ -122,7 +122,7 @@ def r2_curves_png(results: dict) -> bytes:
             pad = 0.06 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-3)
             ax.set_ylim(lo - pad, hi + pad)
         ax.set_xscale("log", base=2)
-        ax.set_xlabel("network size (alpha x rho; floored widths: the static size of equal work)")
+        ax.set_xlabel("network size (floored widths: of equal work)", fontsize=8)
         ax.set_ylabel(ylabel)
         ax.set_title(title.format(near=near), fontsize=9)
         ax.grid(True, alpha=0.3)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch as th
 
-from cadence_bullet.nav.dqfd import DQfD
+from cadence_bullet.nav.dqfd import DQfD, large_margin_loss
 from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN
 from cadence_bullet.nav.env import CadenceNavEnv
 
@@ -314,16 +314,30 @@ def test_dqfd_batches_mix_demonstrations_and_the_margin_loss_trains(nav_data, tm
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="static")
     demos = collect_demonstrations(env, 60)
-    model = _model(env, demo_fraction=0.5, demo_margin=0.8, learning_rate=1e-3)
-    model.set_demonstrations(demos)
+    o = {k: th.as_tensor(v) for k, v in demos.obs.items()}
+    expert = th.as_tensor(demos.expert)
+
+    def trained(weight: float, spy: list | None = None) -> DQfD:
+        m = _model(env, demo_fraction=0.5, demo_margin=0.8, demo_weight=weight, learning_rate=1e-3, train_freq=1)
+        m.set_demonstrations(demos)
+        if spy is not None:
+            real = m._demo_batch
+            m._demo_batch = lambda k: spy.append(k) or real(k)  # noqa: E731
+        m.learn(total_timesteps=800)
+        return m
+
+    def margin_on_every_demonstration(m: DQfD) -> float:
+        with th.no_grad():
+            return float(large_margin_loss(m.q_net(o), expert, 0.8))
+
     seen = []
-    real = model._demo_batch
-    model._demo_batch = lambda k: seen.append(k) or real(k)  # noqa: E731
-    model.learn(total_timesteps=400)
+    model = trained(4.0, seen)
     assert seen and set(seen) == {8}  # half of every batch of 16
-    first = model.logger.name_to_value["train/margin_loss"]
-    model.learn(total_timesteps=2000, reset_num_timesteps=False)
-    assert model.logger.name_to_value["train/margin_loss"] < first
+    assert "train/margin_loss" in model.logger.name_to_value
+    # the same seed and batches without the margin term: TD alone leaves the expert actions unmarked
+    with_margin, td_only = margin_on_every_demonstration(model), margin_on_every_demonstration(trained(0.0))
+    print("margin loss on the demonstrations, with the term / TD only", with_margin, td_only)
+    assert with_margin < td_only - 0.1
     model.save(tmp_path / "m.zip")
     loaded = DQfD.load(tmp_path / "m.zip", env=env)
     assert loaded.demonstrations is None and loaded.demo_fraction == 0.5  # the set is not in the zip
