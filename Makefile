@@ -16,7 +16,7 @@ CACHE := $(call folder,cache)
 PATHS := $(call folder,paths)
 RUNS := $(call folder,runs)
 # the depth network: the committed one where the preset has one (models/quick-7/mde-slim-I, what the
-# quick recipe trains in 22 minutes), else trained here; TRAIN_MDE=1 trains it anew and also runs the
+# quick recipe trains in 17 minutes), else trained here; TRAIN_MDE=1 trains it anew and also runs the
 # paper's static-vs-slimmable experiments (about 9 more minutes)
 COMMITTED_MODEL := models/$(notdir $(WORLD))/mde-slim-I
 TRAIN_MDE ?= $(if $(wildcard $(COMMITTED_MODEL)/best.safetensors),,1)
@@ -37,7 +37,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 install: $(STAMP)
 
 # what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
-DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 60 minutes,about 30 minutes (TRAIN_MDE=1: about 60))
+DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 55 minutes,about 30 minutes (TRAIN_MDE=1: about 55))
 DEMO_MINUTES_tiny := about 1 minute
 DEMO_MINUTES_paper := many hours (never run end to end; cadence experiment --preset paper --smoke prices it)
 
