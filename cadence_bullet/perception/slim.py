@@ -60,10 +60,15 @@ class SlimConv2d(_Slim):
         c = self.conv
         i, o = self._counts(c.in_channels, c.out_channels)
         w, b = self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
-        if o == 1 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
-            # a weighted sum of channels (the depth head): oneDNN's 1x1 convolution to one channel
-            # costs 1.7x (8 inputs) to 8x (1 input) as much, forward and backward, on a CPU
-            return (x * w.view(1, i, 1, 1)).sum(1, keepdim=True) + b.view(1, 1, 1, 1)
+        if o == 1 and i <= 8 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
+            # a weighted sum of few channels (the depth head): oneDNN's 1x1 convolution to one channel
+            # costs 1.7x (8 inputs) to 8x (1 input) as much, forward and backward, on a CPU. Summed
+            # channel by channel in a fixed order, elementwise: the same floats at any batch size (a
+            # reduction kernel's order depends on the shape), so cached predictions match live ones
+            out = x[:, :1] * w[0, 0] + b.view(1, 1, 1, 1)
+            for k in range(1, i):
+                out = out + x[:, k:k + 1] * w[0, k]
+            return out
         return F.conv2d(x, w, b, c.stride, c.padding, c.dilation)
 
 

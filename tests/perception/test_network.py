@@ -152,11 +152,17 @@ def test_priced_size_is_the_static_size_of_equal_work():
 
 
 def test_one_channel_head_matches_a_convolution():
+    torch.manual_seed(0)
     conv = SlimConv2d(8, 1, 1, slim_out=False)
     x = torch.randn(2, 8, 9, 11)
+    one = x[1:2].contiguous(memory_format=torch.channels_last)  # one image, in another layout
     for rho in (1.0, 0.25):
         conv.rho = rho
         i = active(8, rho)
         want = torch.nn.functional.conv2d(x[:, :i], conv.conv.weight[:, :i], conv.conv.bias)
         # float32 sums in another order: a few ulps of values of order 1
         torch.testing.assert_close(conv(x[:, :i]), want, rtol=1e-5, atol=1e-5)
+        # the same floats for an image alone, in any layout, as in a batch: the cache predicts in
+        # batches, the live backend one image at a time, and their observations must agree to the
+        # centimetre (a channel reduction's order follows the strides: it failed this at rho 1)
+        assert torch.equal(conv(one[:, :i]), conv(x[:, :i])[1:2])
