@@ -47,6 +47,32 @@ def run(seed: int = 7, log=print) -> dict:
     log(f"quick, channel floor {q.mde.min_channels}: " + ", ".join(f"{k} {v:.2f} ms"
                                                                    for k, v in out["latency_ms_floored"].items()))
 
+    # the depth head at a floored narrow width (quick: 4 channels -> 1 at full resolution), forward and
+    # backward at the training batch: the slimmable layer's weighted sum against oneDNN's convolution
+    import torch.nn.functional as F
+
+    from cadence_bullet.perception.slim import SlimConv2d
+
+    k = q.mde.min_channels
+    head = SlimConv2d(k, 1, 1, slim_out=False)
+    feats = torch.randn(q.mde.batch_size, k, cam.height_px, cam.width_px, requires_grad=True)
+
+    def head_ms(fn) -> float:
+        times = []
+        for _ in range(25):
+            t = time.perf_counter()
+            fn().sum().backward()
+            times.append((time.perf_counter() - t) * 1000)
+        return float(np.median(times[5:]))
+
+    c = head.conv
+    conv_ms = head_ms(lambda: F.conv2d(feats, c.weight, c.bias))
+    sum_ms = head_ms(lambda: head(feats))
+    out["head_ms"] = {"weighted_sum": round(sum_ms, 3), "conv2d": round(conv_ms, 3)}
+    out["head_speedup"] = round(conv_ms / sum_ms, 2)
+    log(f"depth head {k} -> 1 channel, batch {q.mde.batch_size}, forward + backward: weighted sum "
+        f"{sum_ms:.2f} ms, conv2d {conv_ms:.2f} ms ({out['head_speedup']:.2f}x)")
+
     # training throughput: the quick recipe (its batch, loss, gradient term and width sampling), first with
     # glibc's default malloc, then with freed memory retained (what train_mde sets; it cannot be undone in a
     # process, so it is measured second), in both layouts; mde.memory_format "auto" picks one by the CPU

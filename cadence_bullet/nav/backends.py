@@ -166,6 +166,7 @@ class LiveBackend(_Perception):
         self.ground_truth = ground_truth
         self.net = None
         self._view: tuple | None = None
+        priced = None
         if ground_truth:
             self.alpha = cfg.mde.alpha
         else:
@@ -177,7 +178,7 @@ class LiveBackend(_Perception):
             spec = model_spec(model_dir)
             self.alpha = spec.alpha
             priced = {f"{r:g}": spec.priced_size(r) for r in spec.rhos}
-        self._init_perception(cfg, ground_truth, None if ground_truth else priced)
+        self._init_perception(cfg, ground_truth, priced)
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:
         self.drone.place(ix, iy, heading)

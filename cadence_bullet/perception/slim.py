@@ -60,11 +60,12 @@ class SlimConv2d(_Slim):
         c = self.conv
         i, o = self._counts(c.in_channels, c.out_channels)
         w, b = self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
-        if o == 1 and i <= 8 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
-            # a weighted sum of few channels (the depth head): oneDNN's 1x1 convolution to one channel
-            # costs 1.7x (8 inputs) to 8x (1 input) as much, forward and backward, on a CPU. Summed
-            # channel by channel in a fixed order, elementwise: the same floats at any batch size (a
-            # reduction kernel's order depends on the shape), so cached predictions match live ones
+        if o == 1 and i <= 4 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
+            # a weighted sum of few channels (the depth head at narrow widths): oneDNN's 1x1 convolution
+            # to one channel costs 2.6x (4 inputs) to 4.8x (1 input) as much, forward and backward, on
+            # a CPU (at 8 inputs it is faster: python -m cadence_bullet.bench mde). Summed channel by
+            # channel in a fixed order, elementwise: the same floats at any batch size and layout (a
+            # reduction kernel's order follows the strides), so cached predictions match live ones
             out = x[:, :1] * w[0, 0] + b.view(1, 1, 1, 1)
             for k in range(1, i):
                 out = out + x[:, k:k + 1] * w[0, k]
