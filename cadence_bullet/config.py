@@ -243,6 +243,9 @@ WIDTH_SAMPLING = ("all", "sandwich")
 """Which widths a training step trains (perception.train.step_widths)."""
 MEMORY_FORMATS = ("auto", "channels_last", "contiguous")
 """Tensor layouts for training the depth network (perception.train.memory_format)."""
+DEPTH_ACTIVATIONS = ("auto", "relu", "selu")
+"""The depth network's activations after every hidden layer's norm (perception.network.ACTIVATIONS;
+``auto``: perception.network.resolve_activation)."""
 
 
 @dataclass(frozen=True)
@@ -288,6 +291,17 @@ class MDEConfig:
     multiply-accumulates (perception.network.priced_size: quick's rho 1/4 and 1/8 at sizes 24.9 and
     23.4). Short budget, rho 1/8 AbsRel 0.321 / 0.251 / 0.224 / 0.180 with floor 1 / 2 / 4 / 8
     (priced sizes 8 / 12.6 / 23.4 / 45.6), rho 1 0.176 / 0.177 / 0.184 / 0.173."""
+    activation: str = "auto"
+    """Activation after every hidden layer's batch norm: ``selu`` (DGNLNet's, the paper preset's),
+    ``relu``, or ``auto`` (quick, tiny): ReLU where every hidden layer keeps at least 4 channels at
+    every width, SELU where one is narrower (perception.network.resolve_activation). After batch norm
+    SELU's negative branch only slows learning; but a ReLU layer of one or two channels dies (its few
+    units go negative everywhere and the depth map goes constant). Short budget (3 epochs of 3,000
+    images), AbsRel at rho 1, SELU against ReLU: static alpha 64 0.175 / 0.134 (ELU 0.172, SiLU 0.149;
+    seed 7: 0.176 / 0.147), quick's slimmable network at rho 1 / 1/2 / 1/4 / 1/8 0.184 / 0.209 / 0.218 /
+    0.224 against 0.146 / 0.166 / 0.185 / 0.196; static alpha 16 (2 channels at full resolution)
+    0.251 / 0.353 and 8 0.344 / 0.496, configuration II's sizes 2 and 1 0.399 / 0.414 against 0.574 /
+    0.574 (one constant map)."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
@@ -316,6 +330,8 @@ class MDEConfig:
         _check(self.lr > 0 and self.weight_decay >= 0 and min(self.max_train_images, self.bn_calibration_images) >= 0,
                "mde lr > 0, decay >= 0, image counts >= 0")
         _check(self.loss in DEPTH_LOSSES, f"mde.loss must be one of {', '.join(DEPTH_LOSSES)}, got {self.loss!r}")
+        _check(self.activation in DEPTH_ACTIVATIONS,
+               f"mde.activation must be one of {', '.join(DEPTH_ACTIVATIONS)}, got {self.activation!r}")
         _check(self.memory_format in MEMORY_FORMATS,
                f"mde.memory_format must be one of {', '.join(MEMORY_FORMATS)}, got {self.memory_format!r}")
         _check(self.width_sampling in WIDTH_SAMPLING,
@@ -682,7 +698,7 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
-                      min_channels=1, grad_weight=0.0, augment=True),
+                      min_channels=1, grad_weight=0.0, augment=True, activation="selu"),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -44,6 +44,7 @@ def test_unknown_key_is_named(tmp_path):
     ({"dqn": {"n_envs": 0}}, "dqn sizes must be > 0"),
     ({"dqn": {"cnn_channels": [16, 0, 32]}}, "dqn sizes must be > 0"),
     ({"dqn": {"q_head": "branching"}}, "dqn.q_head"),
+    ({"mde": {"activation": "tanh"}}, "mde.activation must be one of auto, relu, selu"),
     ({"warm_start": {"expert": "oracle"}}, r"warm_start.expert: expected one of .*got 'oracle'"),
 ])
 def test_bad_values_are_rejected(overrides, match):

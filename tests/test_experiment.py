@@ -10,6 +10,7 @@ import pytest
 
 from cadence_bullet.config import MDEConfig, apply_overrides, get_preset
 from cadence_bullet.experiment.plan import plan_experiment
+from cadence_bullet.perception.network import SlimmableDepthNet
 
 
 def test_plan_has_every_policy_of_the_paper_once_per_seed():
@@ -17,6 +18,8 @@ def test_plan_has_every_policy_of_the_paper_once_per_seed():
     plan = plan_experiment(cfg, "out")
     assert [m.name for m in plan.models] == ["slim-I", "slim-II", "static-8", "static-16"]
     assert plan.model("slim-II").mde.rhos == (1.0, 1 / 8, 1 / 16) and plan.model("static-8").mde.alpha == 8
+    assert plan.model("slim-II").mde.min_channels == 1  # the paper's rule: ``auto`` resolves to SELU
+    assert SlimmableDepthNet.from_config(plan.model("slim-II").mde).activation == "selu"
     assert all(plan.model(f"static-{a}").mde.rhos == (1.0,) for a in (8, 16))
     names = [p.name for p in plan.policies]
     assert names == ["ground-truth", "static-net-16", "static-net-8", "static-rho1", "static-rho0.5",

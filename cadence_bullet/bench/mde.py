@@ -39,7 +39,7 @@ def run(seed: int = 7, log=print) -> dict:
     # the quick preset's channel floor: its narrow widths do the work of a larger static network
     q = get_preset("quick")
     cam = q.camera
-    floored = SlimmableDepthNet(q.mde.alpha, q.mde.rhos, q.mde.max_depth_m, q.mde.min_channels)
+    floored = SlimmableDepthNet.from_config(q.mde)
     images = benchmark_images(None, 8, cam.height_px, cam.width_px, seed)
     res = benchmark([(floored, r) for r in q.mde.rhos], images, warmup=5, repeats=5, seed=seed)
     out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
@@ -87,7 +87,7 @@ def run(seed: int = 7, log=print) -> dict:
     auto = "channels_last" if memory_format("auto") is torch.channels_last else "contiguous"
 
     def images_per_s(layout: torch.memory_format) -> float:
-        net = SlimmableDepthNet(q.alpha, q.rhos, q.max_depth_m, q.min_channels).to(memory_format=layout)
+        net = SlimmableDepthNet.from_config(q).to(memory_format=layout)
         opt = torch.optim.AdamW(net.parameters(), 1e-3)
         xs = x.contiguous(memory_format=layout)
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from cadence_bullet import folders
 from cadence_bullet.config import MDEConfig, Preset, apply_overrides
-from cadence_bullet.perception.experiments import static_sizes
+from cadence_bullet.perception.experiments import configuration_ii, static_sizes
 
 
 @dataclass(frozen=True)
@@ -98,9 +98,7 @@ def plan_experiment(cfg: Preset, out: str | Path | None = None) -> Plan:
     families = set(e.policies)
     models = [DepthModel("slim-I", m, out / "models" / "slim-I")]
     if "adaptive_II" in families:
-        # configuration II keeps the paper's channel rule: its point is the sizes 2 and 1
-        slim_ii = dataclasses.replace(m, rhos=tuple(e.rhos_ii), min_channels=1)
-        models.append(DepthModel("slim-II", slim_ii, out / "models" / "slim-II"))
+        models.append(DepthModel("slim-II", configuration_ii(m, e.rhos_ii), out / "models" / "slim-II"))
     if "static_networks" in families:
         models += [DepthModel(f"static-{a}", dataclasses.replace(m, alpha=a, rhos=(1.0,)),
                               out / "models" / f"static-{a}") for a in static_sizes(m.alpha)]

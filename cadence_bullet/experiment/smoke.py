@@ -90,7 +90,7 @@ def _network_rates(plan: Plan, batch: int = 4, seed: int = 0) -> dict:
     out = {}
     for model in plan.models:
         m = model.mde
-        net = SlimmableDepthNet(m.alpha, m.rhos, m.max_depth_m, m.min_channels).to(memory_format=layout)
+        net = SlimmableDepthNet.from_config(m).to(memory_format=layout)
         opt = torch.optim.AdamW(net.parameters(), 1e-4)
         kw = {"loss": model.mde.loss, "grad_weight": model.mde.grad_weight}
         train_step(net, opt, x, y, **kw)

@@ -33,6 +33,13 @@ def static_sizes(alpha: int) -> tuple[int, ...]:
     return tuple(a for a in (alpha // 8, alpha // 4, alpha // 2, alpha) if a >= 8)
 
 
+def configuration_ii(base: MDEConfig, rhos_ii: tuple[float, ...]) -> MDEConfig:
+    """Configuration II of ``base``: the widths ``rhos_ii`` with the paper's channel rule (its point is
+    the sizes 2 and 1, which a channel floor would make one network; ``mde.activation: auto`` gives
+    their one- and two-channel layers SELU)."""
+    return dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1)
+
+
 def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,
                     epochs: int, max_train_images: int, n_test: int, seed: int = 0, log=print,
                     rhos_ii: tuple[float, ...] = ExperimentConfig.rhos_ii) -> dict:
@@ -44,7 +51,7 @@ def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, stati
     statics = static_sizes(base.alpha) if statics is None else statics
     runs = {f"static-{a}": dataclasses.replace(base, alpha=a, rhos=(1.0,)) for a in statics}
     runs["slim-I"] = base
-    runs["slim-II"] = dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1)
+    runs["slim-II"] = configuration_ii(base, rhos_ii)
     test = RGBDDataset(dataset, "test")
     subset = torch.utils.data.Subset(test, np.linspace(0, len(test) - 1, min(n_test, len(test))).astype(int).tolist())
     results = {}

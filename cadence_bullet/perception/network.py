@@ -4,9 +4,9 @@ Hidden widths, for the static width constant alpha: encoder 4 x Conv(k4, s2, p1)
 3 -> a/8 -> a/4 -> a/2 -> a; middle 3 x Conv(k3) at a with dilation 2, 4, 2; decoder
 4 x ConvTranspose(k4, s2, p1) a -> a/2 -> a/4 -> a/8 -> a/8 with additive skips to the encoder
 features of equal width; head Conv3x3 (a/8) + Conv1x1 -> 1, sigmoid, times max_depth. Switchable
-batch norm + SELU after every hidden layer. At width rho every hidden layer keeps its first
-ceil(rho * C) channels; the RGB input and the depth output keep theirs. A static network is the
-same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
+batch norm + an activation (DGNLNet's SELU, or ReLU) after every hidden layer. At width rho every
+hidden layer keeps its first ceil(rho * C) channels; the RGB input and the depth output keep theirs.
+A static network is the same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
 
 ``min_channels`` > 1 (not the paper's) keeps at least that many channels in every hidden layer: at
 alpha 64 and rho 1/8 the paper's rule leaves one channel at full resolution. Such a width does
@@ -22,10 +22,28 @@ import numpy as np
 import torch
 from torch import nn
 
+from cadence_bullet.config import DEPTH_ACTIVATIONS
 from cadence_bullet.perception.slim import SlimConv2d, SlimConvTranspose2d, SwitchableBatchNorm2d, set_width
 
 RGB_MEAN = (0.485, 0.456, 0.406)
 RGB_STD = (0.229, 0.224, 0.225)
+ACTIVATIONS = {"relu": nn.ReLU, "selu": nn.SELU}
+"""The activation modules by the names config.DEPTH_ACTIVATIONS lists (besides ``auto``)."""
+assert set(ACTIVATIONS) | {"auto"} == set(DEPTH_ACTIVATIONS), "config.DEPTH_ACTIVATIONS and ACTIVATIONS disagree"
+RELU_MIN_CHANNELS = 4
+"""``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
+narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""
+
+
+def resolve_activation(activation: str, alpha: int, rhos: tuple[float, ...], min_channels: int = 1) -> str:
+    """The activation a network of this shape trains with: ``activation`` itself, or for ``auto`` ReLU
+    where its narrowest hidden layer (alpha / 8 channels at the narrowest width) keeps at least
+    RELU_MIN_CHANNELS channels, else SELU."""
+    from cadence_bullet.perception.slim import active
+
+    if activation != "auto":
+        return activation
+    return "relu" if active(alpha // 8, min(rhos), min_channels) >= RELU_MIN_CHANNELS else "selu"
 
 
 class SlimmableDepthNet(nn.Module):
@@ -35,12 +53,13 @@ class SlimmableDepthNet(nn.Module):
         max_depth: depth of the sigmoid's upper end, metres.
         min_channels: every hidden layer keeps at least this many channels at any width (1: the
             paper's ceil(rho * C)).
+        activation: after every hidden layer's norm, one of ACTIVATIONS (``selu``: DGNLNet's).
 
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
     def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
-                 min_channels: int = 1):
+                 min_channels: int = 1, activation: str = "selu"):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
@@ -49,6 +68,8 @@ class SlimmableDepthNet(nn.Module):
             raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
         if int(min_channels) < 1:
             raise ValueError(f"min_channels {min_channels} must be >= 1")
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation {activation!r} is not one of {', '.join(ACTIVATIONS)}")
         self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
         self.min_channels = m = int(min_channels)
         a = self.alpha
@@ -65,9 +86,16 @@ class SlimmableDepthNet(nn.Module):
         self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
         self.head_bn = bn(a // 8)
         self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
-        self.act = nn.SELU()
+        self.activation = activation
+        self.act = ACTIVATIONS[activation]()
         self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
         self.register_buffer("std", torch.tensor(RGB_STD).view(1, 3, 1, 1) * 255.0)
+
+    @classmethod
+    def from_config(cls, cfg) -> SlimmableDepthNet:
+        """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved)."""
+        activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
+        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation)
 
     @property
     def rho(self) -> float:
@@ -99,7 +127,7 @@ class SlimmableDepthNet(nn.Module):
 
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
-                "min_channels": self.min_channels}
+                "min_channels": self.min_channels, "activation": self.activation}
 
 
 def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1) -> int:

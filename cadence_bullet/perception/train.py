@@ -33,7 +33,7 @@ from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.malloc import retain_freed_memory
 from cadence_bullet.perception.metrics import DepthMetrics
-from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
+from cadence_bullet.perception.network import SlimmableDepthNet, priced_size, resolve_activation
 from cadence_bullet.perception.slim import calibrate_batch_norm
 
 LOSS_FLOOR_M = 0.5
@@ -213,16 +213,19 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     if len(train_ds) == 0 or len(val_ds) == 0:
         raise DatasetError(f"{dataset}: the train and val splits must both hold samples")
     h, w = train_ds.manifest["image"]["height_px"], train_ds.manifest["image"]["width_px"]
+    # the folder records the activation ``auto`` chose
+    cfg = dataclasses.replace(cfg, activation=resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos),
+                                                                 cfg.min_channels))
     config = {"network": {"alpha": cfg.alpha, "rhos": sorted(cfg.rhos, reverse=True), "max_depth": cfg.max_depth_m,
-                          "min_channels": cfg.min_channels},
+                          "min_channels": cfg.min_channels, "activation": cfg.activation},
               "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
               "dataset": {"dir": str(Path(dataset).resolve()), "n_train": len(train_ds), "n_val": len(val_ds)}}
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "config.json"
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
-        old_network = {"min_channels": 1, **old.get("network", {})}  # folders from before the floor
-        old_train = {"min_channels": 1, **old.get("train", {})}
+        before = {"min_channels": 1, "activation": "selu"}  # folders from before the floor and the switch
+        old_network, old_train = {**before, **old.get("network", {})}, {**before, **old.get("train", {})}
         if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
@@ -236,7 +239,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
             best = min(history, key=lambda h: np.mean([v[_selection_metric(cfg.loss)] for v in h["val"].values()]))
             return {"best_epoch": best["epoch"], "epochs": len(history), "val": best["val"]}
     torch.manual_seed(seed)
-    net = SlimmableDepthNet(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels)
+    net = SlimmableDepthNet.from_config(cfg)
     opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     state = {"epoch": 0, "best_loss": math.inf, "best_epoch": -1, "bad_epochs": 0, "history": []}
@@ -304,7 +307,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
 @dataclass(frozen=True)
 class ModelSpec:
     """What a model folder holds: the network's alpha, its widths (largest first), the depth range
-    (metres), the image size it was trained on (pixels) and its channel floor."""
+    (metres), the image size it was trained on (pixels), its channel floor and its activation."""
 
     alpha: int
     rhos: tuple[float, ...]
@@ -312,6 +315,11 @@ class ModelSpec:
     height_px: int
     width_px: int
     min_channels: int = 1
+    activation: str = "selu"
+
+    def network(self) -> SlimmableDepthNet:
+        """A freshly initialised network of this shape (load weights into it)."""
+        return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation)
 
     def priced_size(self, rho: float) -> float:
         """The network size an energy profile prices width rho at (perception.network.priced_size)."""
@@ -326,7 +334,8 @@ def model_spec(folder: str | Path) -> ModelSpec:
         c = json.loads(path.read_text())
         net, image = c["network"], c["image"]
         return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
-                         int(image["height_px"]), int(image["width_px"]), int(net.get("min_channels", 1)))
+                         int(image["height_px"]), int(image["width_px"]), int(net.get("min_channels", 1)),
+                         str(net.get("activation", "selu")))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:
@@ -348,7 +357,7 @@ def load_model(folder: str | Path) -> SlimmableDepthNet:
     folder = Path(folder)
     spec = model_spec(folder)
     try:
-        net = SlimmableDepthNet(spec.alpha, spec.rhos, spec.max_depth_m, spec.min_channels)
+        net = spec.network()
     except (ValueError, TypeError) as e:
         raise DatasetError(f"{folder / 'config.json'}: malformed ({type(e).__name__}: {e})") from None
     weights = folder / "best.safetensors"

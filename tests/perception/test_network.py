@@ -121,6 +121,34 @@ def test_width_helpers():
     assert macs(64, 0.5, 72, 128) < macs(64, 1.0, 72, 128) / 3
 
 
+def test_the_activation_is_a_switch_recorded_in_the_config():
+    torch.manual_seed(0)
+    relu = SlimmableDepthNet(32, RHOS, activation="relu").eval()
+    selu = SlimmableDepthNet(32, RHOS).eval()
+    selu.load_state_dict(relu.state_dict())  # same weights: only the activation differs
+    x = torch.randint(0, 256, (2, 3, 36, 64), dtype=torch.uint8)
+    assert isinstance(selu.act, torch.nn.SELU) and isinstance(relu.act, torch.nn.ReLU)  # DGNLNet's is the default
+    assert not torch.allclose(relu(x), selu(x))
+    assert relu.config()["activation"] == "relu"
+    assert SlimmableDepthNet(**relu.config()).config() == relu.config()
+    with pytest.raises(ValueError, match="activation"):
+        SlimmableDepthNet(32, RHOS, activation="tanh")
+
+
+def test_auto_activation_is_relu_only_where_no_hidden_layer_is_narrower_than_4_channels():
+    from cadence_bullet.config import get_preset
+    from cadence_bullet.perception.network import resolve_activation
+
+    quick = get_preset("quick").mde
+    assert SlimmableDepthNet.from_config(quick).activation == "relu"  # floor 4: every layer >= 4 channels
+    assert resolve_activation("auto", 64, (1.0, 1 / 32, 1 / 64), 1) == "selu"  # configuration II: 1 channel
+    assert [resolve_activation("auto", a, (1.0,)) for a in (8, 16, 32, 64)] == ["selu", "selu", "relu", "relu"]
+    assert resolve_activation("auto", 64, RHOS, 1) == "selu"  # the paper's rule: rho 1/8 keeps one channel
+    assert resolve_activation("selu", 64, (1.0,)) == "selu" and resolve_activation("relu", 8, (1.0,)) == "relu"
+    with pytest.raises(ValueError, match="activation"):
+        SlimmableDepthNet(32, RHOS, activation="auto")  # a network takes a resolved one
+
+
 def test_channel_floor_keeps_every_hidden_layer_at_least_that_wide():
     assert [active(64, 1 / 8, 4), active(8, 1 / 8, 4), active(2, 1 / 8, 4), active(8, 1.0, 4)] == [8, 4, 2, 8]
     paper, floored = SlimmableDepthNet(64, RHOS), SlimmableDepthNet(64, RHOS, min_channels=4)

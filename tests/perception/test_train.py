@@ -217,17 +217,20 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
-def test_a_model_folder_from_before_the_channel_floor_reads_as_the_papers_rule(tiny_ds, tmp_path):
-    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1})
+def test_a_model_folder_from_before_the_floor_and_the_activation_reads_as_the_paper(tiny_ds, tmp_path):
+    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu"})
     first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
     path = tmp_path / "m" / "config.json"
     old = json.loads(path.read_text())
-    del old["network"]["min_channels"], old["train"]["min_channels"]  # as written before the floor
+    for part in ("network", "train"):  # as written before the floor and the activation switch
+        del old[part]["min_channels"], old[part]["activation"]
     path.write_text(json.dumps(old))
-    assert model_spec(tmp_path / "m").min_channels == 1 and load_model(tmp_path / "m").min_channels == 1
+    spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
+    assert (spec.min_channels, spec.activation) == (1, "selu") and isinstance(net.act, torch.nn.SELU)
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
-    with pytest.raises(Exception, match="other settings"):  # a floor it was not trained with
-        train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, {"min_channels": 2}), progress=False)
+    for other in ({"min_channels": 2}, {"activation": "relu"}):  # settings it was not trained with
+        with pytest.raises(Exception, match="other settings"):
+            train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
 
 @pytest.mark.numerics
@@ -274,8 +277,10 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
         assert (tmp_path / "x" / f).stat().st_size > 100, f
     assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
     # configuration I keeps the preset's channel floor, priced as the static size of equal work;
-    # configuration II the paper's rule (its point is sizes 2 and 1), priced at alpha x rho
-    assert base.min_channels > 1
+    # configuration II the paper's rule (its point is sizes 2 and 1), priced at alpha x rho; ``auto``
+    # gives every network here SELU (at alpha 16 the full-resolution layers have 2 channels)
+    assert base.min_channels > 1 and base.activation == "auto"
+    assert {model_spec(tmp_path / "x" / n).activation for n in res} == {"selu"}
     slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
     assert slim_i["1"] == 16 and slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64) > 2
     assert slim_ii == {"1": 16, "0.03125": 0.5, "0.015625": 0.25}
