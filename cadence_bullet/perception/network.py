@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from cadence_bullet.config import DEPTH_ACTIVATIONS
-from cadence_bullet.perception.slim import SlimConv2d, SlimConvTranspose2d, SwitchableBatchNorm2d, set_width
+from cadence_bullet.perception.slim import SlimConv2d, SlimConvTranspose2d, SwitchableBatchNorm2d, active, set_width
 
 RGB_MEAN = (0.485, 0.456, 0.406)
 RGB_STD = (0.229, 0.224, 0.225)
@@ -39,8 +39,6 @@ def resolve_activation(activation: str, alpha: int, rhos: tuple[float, ...], min
     """The activation a network of this shape trains with: ``activation`` itself, or for ``auto`` ReLU
     where its narrowest hidden layer (alpha / 8 channels at the narrowest width) keeps at least
     RELU_MIN_CHANNELS channels, else SELU."""
-    from cadence_bullet.perception.slim import active
-
     if activation != "auto":
         return activation
     return "relu" if active(alpha // 8, min(rhos), min_channels) >= RELU_MIN_CHANNELS else "selu"
@@ -132,8 +130,6 @@ class SlimmableDepthNet(nn.Module):
 
 def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
-    from cadence_bullet.perception.slim import active
-
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
     c = lambda ch: active(ch, rho, min_channels)  # noqa: E731
