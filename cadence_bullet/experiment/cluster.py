@@ -105,8 +105,11 @@ def run_on_tune(trial_fn: Callable[[dict], dict], specs: list[dict], storage: Pa
         tuner = tune.Tuner.restore(str(path), trainable, resume_unfinished=True, resume_errored=True)
     else:
         short = lambda trial: f"{trial.config['spec']['policy']}-s{trial.config['spec']['seed']}"  # noqa: E731
+        # reuse_actors: a trial runs in the process of one finished before it, not a fresh one that imports
+        # torch, SB3 and PyBullet again (the tiny study: 65 -> 34 s, every trial's results the same bytes)
         tuner = tune.Tuner(trainable, param_space={"spec": tune.grid_search(specs)},
-                           tune_config=tune.TuneConfig(trial_name_creator=short, trial_dirname_creator=short),
+                           tune_config=tune.TuneConfig(trial_name_creator=short, trial_dirname_creator=short,
+                                                       reuse_actors=True),
                            run_config=tune.RunConfig(name=name, storage_path=str(storage.resolve()), verbose=0))
     grid = tuner.fit()
     by_run = {}
