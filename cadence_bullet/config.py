@@ -302,6 +302,14 @@ class MDEConfig:
     0.224 against 0.146 / 0.166 / 0.185 / 0.196; static alpha 16 (2 channels at full resolution)
     0.251 / 0.353 and 8 0.344 / 0.496, configuration II's sizes 2 and 1 0.399 / 0.414 against 0.574 /
     0.574 (one constant map)."""
+    image_skip: bool = True
+    """The head also convolves the image at full resolution (perception.network; DGNLNet's first
+    layer halves the resolution, so its head sees full-resolution detail only through the decoder).
+    Short budget (3 epochs of 3,000 images, 2,000 test images), seeds 0 / 7, AbsRel at rho 1 / 1/2 /
+    1/4 / 1/8: 0.146 / 0.166 / 0.185 / 0.196 and 0.141 / 0.161 / 0.164 / 0.172 without, 0.142 / 0.159 /
+    0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170 with; R2 without sky +0.03 to +0.07 at every width.
+    It adds 27 multiply-accumulates per pixel and active head channel: priced sizes 67.2 / 35.1 / 28.8
+    / 27.4 against 64 / 32 / 24.9 / 23.4 (perception.network.priced_size); 1.14x the training time."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
@@ -318,6 +326,9 @@ class MDEConfig:
     has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures both)."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""
+    val_images: int = 500
+    """Validate every epoch on this many images of the val split, the same ones each time (0: all).
+    Quick's 2,000 took 8.8 s of a 105 s epoch at four widths; 500 pay for the image skip's time."""
     max_depth_m: float = 255.0
     """Depth at the sigmoid's upper end, metres."""
 
@@ -327,7 +338,8 @@ class MDEConfig:
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
         _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
         _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
-        _check(self.lr > 0 and self.weight_decay >= 0 and min(self.max_train_images, self.bn_calibration_images) >= 0,
+        counts = (self.max_train_images, self.bn_calibration_images, self.val_images)
+        _check(self.lr > 0 and self.weight_decay >= 0 and min(counts) >= 0,
                "mde lr > 0, decay >= 0, image counts >= 0")
         _check(self.loss in DEPTH_LOSSES, f"mde.loss must be one of {', '.join(DEPTH_LOSSES)}, got {self.loss!r}")
         _check(self.activation in DEPTH_ACTIVATIONS,
@@ -698,7 +710,8 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
-                      min_channels=1, grad_weight=0.0, augment=True, activation="selu"),
+                      min_channels=1, grad_weight=0.0, augment=True, activation="selu", image_skip=False,
+                      val_images=0),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -36,7 +36,7 @@ def run(seed: int = 7, log=print) -> dict:
             log(f"{preset:5s} {cam.width_px}x{cam.height_px} {key:20s} {a:7.2f} ms   static alpha={int(alpha * r):<3d} "
                 f"{b:7.2f} ms   overhead {a / b:.2f}x")
     out["slim_overhead_max"] = max(out["slim_overhead"].values())
-    # the quick preset's channel floor: its narrow widths do the work of a larger static network
+    # the quick preset's network: with its channel floor its narrow widths do a larger static network's work
     q = get_preset("quick")
     cam = q.camera
     floored = SlimmableDepthNet.from_config(q.mde)
@@ -44,8 +44,8 @@ def run(seed: int = 7, log=print) -> dict:
     res = benchmark([(floored, r) for r in q.mde.rhos], images, warmup=5, repeats=5, seed=seed)
     out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
                                  for r, m in zip(q.mde.rhos, res, strict=True)}
-    log(f"quick, channel floor {q.mde.min_channels}: " + ", ".join(f"{k} {v:.2f} ms"
-                                                                   for k, v in out["latency_ms_floored"].items()))
+    shape = f"channel floor {q.mde.min_channels}, image skip {'on' if q.mde.image_skip else 'off'}"
+    log(f"quick, {shape}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in out["latency_ms_floored"].items()))
 
     # the depth head at a floored narrow width (quick: 4 channels -> 1 at full resolution), forward and
     # backward at the training batch: the slimmable layer's weighted sum against oneDNN's convolution

@@ -34,10 +34,11 @@ def static_sizes(alpha: int) -> tuple[int, ...]:
 
 
 def configuration_ii(base: MDEConfig, rhos_ii: tuple[float, ...]) -> MDEConfig:
-    """Configuration II of ``base``: the widths ``rhos_ii`` with the paper's channel rule (its point is
-    the sizes 2 and 1, which a channel floor would make one network; ``mde.activation: auto`` gives
-    their one- and two-channel layers SELU)."""
-    return dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1)
+    """Configuration II of ``base``: the widths ``rhos_ii`` with the paper's channel rule and DGNLNet's
+    head, no image skip (its point is the sizes 2 and 1, priced as such: a channel floor would make
+    them one network, the skip's full-resolution convolution would double their work; ``mde.activation:
+    auto`` gives their one- and two-channel layers SELU)."""
+    return dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1, image_skip=False)
 
 
 def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,
@@ -112,7 +113,7 @@ def r2_curves_png(results: dict) -> bytes:
     near = next(iter(next(iter(results.values()))["test"].values())).get("near_m", NEAR_RANGE_M)
     for ax, (key, ylabel, title) in zip(axes, CURVE_PANELS, strict=True):
         values = []
-        xs = [a for a, _ in statics]
+        xs = [network_size(results[name], "1") for _, name in statics]  # an image skip prices rho 1 above alpha
         ys = [results[name]["test"]["1"][key] for _, name in statics]
         ax.plot(xs, ys, "o--", mfc="none", label="static networks")
         values += ys
@@ -129,7 +130,7 @@ def r2_curves_png(results: dict) -> bytes:
             pad = 0.06 * (hi - lo) if hi > lo else 0.05 * max(abs(hi), 1e-3)
             ax.set_ylim(lo - pad, hi + pad)
         ax.set_xscale("log", base=2)
-        ax.set_xlabel("network size (floored widths: of equal work)", fontsize=8)
+        ax.set_xlabel("priced network size (DGNLNet's static size of equal work)", fontsize=8)
         ax.set_ylabel(ylabel)
         ax.set_title(title.format(near=near), fontsize=9)
         ax.grid(True, alpha=0.3)

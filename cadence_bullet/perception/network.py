@@ -4,14 +4,18 @@ Hidden widths, for the static width constant alpha: encoder 4 x Conv(k4, s2, p1)
 3 -> a/8 -> a/4 -> a/2 -> a; middle 3 x Conv(k3) at a with dilation 2, 4, 2; decoder
 4 x ConvTranspose(k4, s2, p1) a -> a/2 -> a/4 -> a/8 -> a/8 with additive skips to the encoder
 features of equal width; head Conv3x3 (a/8) + Conv1x1 -> 1, sigmoid, times max_depth. Switchable
-batch norm + an activation (DGNLNet's SELU, or ReLU) after every hidden layer. At width rho every
-hidden layer keeps its first ceil(rho * C) channels; the RGB input and the depth output keep theirs.
+batch norm + an activation (DGNLNet's SELU, or ReLU) after every hidden layer. ``image_skip`` (not
+DGNLNet's) adds a Conv3x3 3 -> a/8 of the normalised image to the head's convolution, before its norm:
+the first encoder layer halves the resolution, so without it the head sees the image's full-resolution
+detail only through the decoder. At width rho every hidden layer keeps its first ceil(rho * C)
+channels; the RGB input and the depth output keep theirs.
 A static network is the same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
 
 ``min_channels`` > 1 (not the paper's) keeps at least that many channels in every hidden layer: at
 alpha 64 and rho 1/8 the paper's rule leaves one channel at full resolution. Such a width does
-more work than a static network of size alpha * rho; :func:`priced_size` gives the static size of
-equal multiply-accumulates, the size an energy profile prices it at.
+more work than a static network of size alpha * rho, and so does the image skip at any width;
+:func:`priced_size` gives the size of DGNLNet's static network of equal multiply-accumulates, the size
+an energy profile prices it at.
 """
 
 from __future__ import annotations
@@ -52,12 +56,13 @@ class SlimmableDepthNet(nn.Module):
         min_channels: every hidden layer keeps at least this many channels at any width (1: the
             paper's ceil(rho * C)).
         activation: after every hidden layer's norm, one of ACTIVATIONS (``selu``: DGNLNet's).
+        image_skip: the head also convolves the normalised image (at full resolution).
 
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
     def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
-                 min_channels: int = 1, activation: str = "selu"):
+                 min_channels: int = 1, activation: str = "selu", image_skip: bool = False):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
@@ -84,6 +89,8 @@ class SlimmableDepthNet(nn.Module):
         self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
         self.head_bn = bn(a // 8)
         self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
+        self.image_skip = bool(image_skip)
+        self.image_conv = SlimConv2d(3, a // 8, 3, 1, 1, slim_in=False, min_channels=m) if image_skip else None
         self.activation = activation
         self.act = ACTIVATIONS[activation]()
         self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
@@ -91,9 +98,10 @@ class SlimmableDepthNet(nn.Module):
 
     @classmethod
     def from_config(cls, cfg) -> SlimmableDepthNet:
-        """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved)."""
+        """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved,
+        image skip)."""
         activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
-        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation)
+        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip)
 
     @property
     def rho(self) -> float:
@@ -109,7 +117,7 @@ class SlimmableDepthNet(nn.Module):
         ph, pw = (-h) % 16, (-w) % 16  # four stride-2 stages: pad to a multiple of 16, crop after
         if ph or pw:
             x = nn.functional.pad(x, (0, pw, 0, ph), mode="replicate")
-        skips = []
+        image, skips = x, []
         for conv, bn in zip(self.enc, self.enc_bn, strict=True):
             x = self.act(bn(conv(x)))
             skips.append(x)
@@ -119,16 +127,19 @@ class SlimmableDepthNet(nn.Module):
             x = self.act(bn(conv(x)))
             if i < 3:  # decoder outputs a/2, a/4, a/8 meet encoder features of the same width
                 x = x + skips[2 - i]
-        x = self.act(self.head_bn(self.head(x)))
+        x = self.head(x)
+        if self.image_conv is not None:
+            x = x + self.image_conv(image)
+        x = self.act(self.head_bn(x))
         d = torch.sigmoid(self.out(x)) * self.max_depth
         return d[:, :, :h, :w]
 
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
-                "min_channels": self.min_channels, "activation": self.activation}
+                "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip}
 
 
-def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1) -> int:
+def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1, image_skip: bool = False) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
@@ -141,25 +152,29 @@ def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1)
     for i in range(4):
         total += (h >> (4 - i)) * (w >> (4 - i)) * dec[i] * dec[i + 1] * 16
     total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8))
+    if image_skip:
+        total += h * w * 3 * c(a // 8) * 9
     return int(total)
 
 
-def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128) -> float:
-    """The network size an energy profile prices width rho at: alpha * rho under the paper's rule
-    (``min_channels`` 1); with a channel floor, the size of the static network (rho 1) of equal
-    multiply-accumulates, log-linear between the static sizes alpha / 2^k (never below alpha * rho).
-    The image size sets where the floor's full-resolution layers weigh in (quick's 72 x 128 by default)."""
+def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128,
+                image_skip: bool = False) -> float:
+    """The network size an energy profile prices width rho at: alpha * rho for DGNLNet's shape under
+    the paper's rule (``min_channels`` 1, no image skip); otherwise the size of DGNLNet's static network
+    (rho 1, no skip) of equal multiply-accumulates, log-linear between the static sizes alpha * 2^k (up
+    to 4 alpha; never below alpha * rho). The image size sets how much the full-resolution layers weigh
+    (quick's 72 x 128 by default)."""
     nominal = alpha * rho
-    if min_channels <= 1 or rho == 0:
+    if (min_channels <= 1 and not image_skip) or rho == 0:
         return nominal
-    target = macs(alpha, rho, height, width, min_channels)
-    sizes = [alpha / 2**k for k in range(12) if alpha / 2**k >= 1]  # static sizes, largest first
+    target = macs(alpha, rho, height, width, min_channels, image_skip)
+    sizes = [4 * alpha / 2**k for k in range(14) if 4 * alpha / 2**k >= 1]  # static sizes, largest first
     work = [macs(max(round(s), 1), 1.0, height, width) for s in sizes]
     for big, small, w_big, w_small in zip(sizes, sizes[1:], work, work[1:], strict=False):
         if w_small <= target <= w_big:
             t = math.log(target / w_small) / math.log(w_big / w_small) if w_big > w_small else 0.0
             return max(nominal, small * (big / small) ** t)
-    return max(nominal, sizes[-1] if target < work[-1] else float(alpha))
+    return max(nominal, sizes[-1] if target < work[-1] else sizes[0])
 
 
 @torch.no_grad()

@@ -212,20 +212,27 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     train_ds, val_ds = RGBDDataset(dataset, "train"), RGBDDataset(dataset, "val")
     if len(train_ds) == 0 or len(val_ds) == 0:
         raise DatasetError(f"{dataset}: the train and val splits must both hold samples")
+    val_set = val_ds  # every epoch the same images: a fixed draw of cfg.val_images of them
+    if cfg.val_images and cfg.val_images < len(val_ds):
+        pick = torch.randperm(len(val_ds), generator=torch.Generator().manual_seed(seed + 104729))[:cfg.val_images]
+        val_set = torch.utils.data.Subset(val_ds, sorted(pick.tolist()))
     h, w = train_ds.manifest["image"]["height_px"], train_ds.manifest["image"]["width_px"]
     # the folder records the activation ``auto`` chose
     cfg = dataclasses.replace(cfg, activation=resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos),
                                                                  cfg.min_channels))
     config = {"network": {"alpha": cfg.alpha, "rhos": sorted(cfg.rhos, reverse=True), "max_depth": cfg.max_depth_m,
-                          "min_channels": cfg.min_channels, "activation": cfg.activation},
+                          "min_channels": cfg.min_channels, "activation": cfg.activation,
+                          "image_skip": cfg.image_skip},
               "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
               "dataset": {"dir": str(Path(dataset).resolve()), "n_train": len(train_ds), "n_val": len(val_ds)}}
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "config.json"
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
-        before = {"min_channels": 1, "activation": "selu"}  # folders from before the floor and the switch
-        old_network, old_train = {**before, **old.get("network", {})}, {**before, **old.get("train", {})}
+        # folders from before the floor, the activation, the image skip and the validation subset
+        before = {"min_channels": 1, "activation": "selu", "image_skip": False}
+        old_network = {**before, **old.get("network", {})}
+        old_train = {**before, "val_images": 0, **old.get("train", {})}
         if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
@@ -273,7 +280,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
         sched.step()
         if calibration:
             calibrate_batch_norm(net, calibration, net.rhos)
-        val = evaluate(net, val_ds)
+        val = evaluate(net, val_set)
         val_loss = float(np.mean([v[_selection_metric(cfg.loss)] for v in val.values()]))
         train_loss = {f"{r:g}": s / max(counts[r], 1) for r, s in sums.items()}
         for r, v in train_loss.items():
@@ -307,7 +314,8 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
 @dataclass(frozen=True)
 class ModelSpec:
     """What a model folder holds: the network's alpha, its widths (largest first), the depth range
-    (metres), the image size it was trained on (pixels), its channel floor and its activation."""
+    (metres), the image size it was trained on (pixels), its channel floor, its activation and its
+    image skip."""
 
     alpha: int
     rhos: tuple[float, ...]
@@ -316,14 +324,16 @@ class ModelSpec:
     width_px: int
     min_channels: int = 1
     activation: str = "selu"
+    image_skip: bool = False
 
     def network(self) -> SlimmableDepthNet:
         """A freshly initialised network of this shape (load weights into it)."""
-        return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation)
+        return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation,
+                                 self.image_skip)
 
     def priced_size(self, rho: float) -> float:
         """The network size an energy profile prices width rho at (perception.network.priced_size)."""
-        return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px)
+        return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px, self.image_skip)
 
 
 def model_spec(folder: str | Path) -> ModelSpec:
@@ -335,7 +345,7 @@ def model_spec(folder: str | Path) -> ModelSpec:
         net, image = c["network"], c["image"]
         return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
                          int(image["height_px"]), int(image["width_px"]), int(net.get("min_channels", 1)),
-                         str(net.get("activation", "selu")))
+                         str(net.get("activation", "selu")), bool(net.get("image_skip", False)))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:

@@ -47,8 +47,11 @@ def test_rho_zero_acquires_nothing_and_costs_nothing(env, nav_data):
     obs, reward, *_, info = env.step(skip)
     assert info["rho"] == 0.0 and not info["acquired"] and info["energy_mJ"] == 0.0
     assert not obs["depth"][0].any() and obs["depth"][1].any()  # the FIFO shifted, newest first
-    _, _, _, _, info = env.step(0)  # rho 1 costs the profile's energy for alpha 16
-    assert info["acquired"] and info["energy_mJ"] == pytest.approx(env.backend.profile.cost(env.alpha, 1.0).energy_mJ)
+    _, _, _, _, info = env.step(0)  # rho 1 costs the profile's energy for alpha 16, priced for the image skip's work
+    profile, size = env.backend.profile, env.backend.priced_sizes["1"]
+    assert size > env.alpha == 16
+    assert info["acquired"] and info["energy_mJ"] == pytest.approx(profile.cost(env.alpha, 1.0, size).energy_mJ)
+    assert info["energy_mJ"] > profile.cost(env.alpha, 1.0).energy_mJ
 
 
 def test_replaying_astar_reaches_the_goal_and_val_covers_every_path(env, nav_data):

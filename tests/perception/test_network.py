@@ -179,6 +179,31 @@ def test_priced_size_is_the_static_size_of_equal_work():
     assert priced_size(64, 0.0, 4) == 0.0
 
 
+def test_the_image_skip_feeds_the_head_the_full_resolution_image_and_is_priced_for_its_work():
+    torch.manual_seed(0)
+    plain, skip = SlimmableDepthNet(32, RHOS, min_channels=4), SlimmableDepthNet(32, RHOS, min_channels=4,
+                                                                                 image_skip=True)
+    assert plain.image_conv is None and skip.image_conv.conv.weight.shape == (4, 3, 3, 3)  # 3 -> a/8, 3x3
+    missing = skip.load_state_dict(plain.state_dict(), strict=False).missing_keys
+    assert sorted(missing) == ["image_conv.conv.bias", "image_conv.conv.weight"]  # the only new weights
+    x = torch.randint(0, 256, (2, 3, 36, 64), dtype=torch.uint8)
+    for net in (plain, skip):
+        net.eval().set_width(0.125)
+    assert skip(x).shape == (2, 1, 36, 64) and not torch.allclose(skip(x), plain(x))
+    with torch.no_grad():  # a zero skip is DGNLNet's head again
+        skip.image_conv.conv.weight.zero_()
+        skip.image_conv.conv.bias.zero_()
+    torch.testing.assert_close(skip(x), plain(x), rtol=0, atol=0)
+    assert skip.config()["image_skip"] and SlimmableDepthNet(**skip.config()).config() == skip.config()
+    # its work: 3 x 9 multiply-accumulates per padded pixel and active head channel, priced as DGNLNet's
+    # static network of equal work (above alpha at full width: 64 does less)
+    for rho, channels in ((1.0, 8), (0.125, 4)):
+        assert macs(64, rho, 72, 128, 4, image_skip=True) - macs(64, rho, 72, 128, 4) == 80 * 128 * 27 * channels
+        assert priced_size(64, rho, 4, image_skip=True) > priced_size(64, rho, 4)
+    assert 64 < priced_size(64, 1.0, 4, image_skip=True) < 128
+    assert priced_size(64, 1.0, 1, image_skip=True) > 64  # priced for its work under the paper's rule too
+
+
 def test_one_channel_head_matches_a_convolution():
     torch.manual_seed(0)
     conv = SlimConv2d(8, 1, 1, slim_out=False)

@@ -217,18 +217,21 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
-def test_a_model_folder_from_before_the_floor_and_the_activation_reads_as_the_paper(tiny_ds, tmp_path):
-    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu"})
+def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_paper(tiny_ds, tmp_path):
+    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu",
+                                                   "image_skip": False, "val_images": 0})
     first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
     path = tmp_path / "m" / "config.json"
     old = json.loads(path.read_text())
-    for part in ("network", "train"):  # as written before the floor and the activation switch
-        del old[part]["min_channels"], old[part]["activation"]
+    for part in ("network", "train"):  # as written before the floor, the activation and the image skip
+        del old[part]["min_channels"], old[part]["activation"], old[part]["image_skip"]
+    del old["train"]["val_images"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
-    assert (spec.min_channels, spec.activation) == (1, "selu") and isinstance(net.act, torch.nn.SELU)
+    assert (spec.min_channels, spec.activation, spec.image_skip) == (1, "selu", False) and net.image_conv is None
+    assert isinstance(net.act, torch.nn.SELU)
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
-    for other in ({"min_channels": 2}, {"activation": "relu"}):  # settings it was not trained with
+    for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}):  # not what it was trained with
         with pytest.raises(Exception, match="other settings"):
             train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
@@ -276,12 +279,16 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     for f in ("r2_curves.png", "depth_examples.png", "r2_table.md", "finding.md", "results.json"):
         assert (tmp_path / "x" / f).stat().st_size > 100, f
     assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
-    # configuration I keeps the preset's channel floor, priced as the static size of equal work;
-    # configuration II the paper's rule (its point is sizes 2 and 1), priced at alpha x rho; ``auto``
-    # gives every network here SELU (at alpha 16 the full-resolution layers have 2 channels)
-    assert base.min_channels > 1 and base.activation == "auto"
+    # configuration I keeps the preset's channel floor and image skip, priced as DGNLNet's static size
+    # of equal work; configuration II the paper's rule and head (its point is sizes 2 and 1), priced at
+    # alpha x rho; ``auto`` gives every network here SELU (at alpha 16 the full-resolution layers have 2
+    # channels)
+    assert base.min_channels > 1 and base.activation == "auto" and base.image_skip
     assert {model_spec(tmp_path / "x" / n).activation for n in res} == {"selu"}
+    assert [model_spec(tmp_path / "x" / n).image_skip for n in ("slim-I", "slim-II")] == [True, False]
     slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
-    assert slim_i["1"] == 16 and slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64) > 2
+    assert slim_i["1"] == priced_size(16, 1.0, base.min_channels, 36, 64, image_skip=True) > 16
+    assert slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64, image_skip=True) > \
+        priced_size(16, 0.125, base.min_channels, 36, 64) > 2
     assert slim_ii == {"1": 16, "0.03125": 0.5, "0.015625": 0.25}
     assert f"| slim-I (rho 0.125) | {slim_i['0.125']:.3g} |" in (tmp_path / "x" / "r2_table.md").read_text()
