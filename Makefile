@@ -16,7 +16,7 @@ CACHE := $(call folder,cache)
 PATHS := $(call folder,paths)
 RUNS := $(call folder,runs)
 # the depth network: the committed one where the preset has one (models/quick-7/mde-slim-I, what the
-# quick recipe trains in 17 minutes), else trained here; TRAIN_MDE=1 trains it anew and also runs the
+# quick recipe trains in 20 minutes), else trained here; TRAIN_MDE=1 trains it anew and also runs the
 # paper's static-vs-slimmable experiments (about 9 more minutes)
 COMMITTED_MODEL := models/$(notdir $(WORLD))/mde-slim-I
 TRAIN_MDE ?= $(if $(wildcard $(COMMITTED_MODEL)/best.safetensors),,1)
