@@ -37,7 +37,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 install: $(STAMP)
 
 # what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
-DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 55 minutes,about 30 minutes (TRAIN_MDE=1: about 55))
+DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 60 minutes,about 30 minutes (TRAIN_MDE=1: about 60))
 DEMO_MINUTES_tiny := about 1 minute
 DEMO_MINUTES_paper := many hours (never run end to end; cadence experiment --preset paper --smoke prices it)
 
