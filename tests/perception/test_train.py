@@ -217,6 +217,22 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
+def test_validation_runs_on_a_draw_of_val_images(tiny_ds, tmp_path):
+    from cadence_bullet.data.dataset import RGBDDataset
+
+    n_val, pixels = len(RGBDDataset(tiny_ds, "val")), 36 * 64  # tiny's camera
+    cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 2, "val_images": 2})
+    assert n_val > 2
+    train_mde(tiny_ds, tmp_path / "two", cfg, seed=0, progress=False, log=lambda *a: None)
+    train_mde(tiny_ds, tmp_path / "all", apply_overrides(cfg, {"val_images": 0}), seed=0, progress=False,
+              log=lambda *a: None)
+    seen = [[h["val"]["1"]["pixels"] for h in json.loads((tmp_path / d / "history.json").read_text())]
+            for d in ("two", "all")]
+    assert all(0 < n <= 2 * pixels < m for n, m in zip(*seen, strict=True))  # two images, not the whole split
+    with pytest.raises(ConfigError, match="image counts"):
+        apply_overrides(cfg, {"val_images": -1})
+
+
 def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_paper(tiny_ds, tmp_path):
     cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu",
                                                    "image_skip": False, "val_images": 0})
