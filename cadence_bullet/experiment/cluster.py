@@ -106,7 +106,7 @@ def run_on_tune(trial_fn: Callable[[dict], dict], specs: list[dict], storage: Pa
     else:
         short = lambda trial: f"{trial.config['spec']['policy']}-s{trial.config['spec']['seed']}"  # noqa: E731
         # reuse_actors: a trial runs in the process of one finished before it, not a fresh one that imports
-        # torch, SB3 and PyBullet again (the tiny study: 65 -> 34 s, every trial's results the same bytes)
+        # torch, SB3 and PyBullet again (the tiny study: 65 -> 34 s, every trial's test results equal)
         tuner = tune.Tuner(trainable, param_space={"spec": tune.grid_search(specs)},
                            tune_config=tune.TuneConfig(trial_name_creator=short, trial_dirname_creator=short,
                                                        reuse_actors=True),
