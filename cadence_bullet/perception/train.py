@@ -36,6 +36,10 @@ from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size, resolve_activation
 from cadence_bullet.perception.slim import calibrate_batch_norm
 
+NETWORK_BEFORE_SWITCHES = {"min_channels": 1, "activation": "selu", "image_skip": False}
+"""What a model folder's config.json from before the channel floor, the activation switch and the
+image skip means by leaving them out: the paper's network."""
+
 LOSS_FLOOR_M = 0.5
 """Depths are floored here (metres) before a log or an inverse: the camera's near plane is 0.1 m,
 the metrics start at 1 m."""
@@ -220,19 +224,15 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     # the folder records the activation ``auto`` chose
     cfg = dataclasses.replace(cfg, activation=resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos),
                                                                  cfg.min_channels))
-    config = {"network": {"alpha": cfg.alpha, "rhos": sorted(cfg.rhos, reverse=True), "max_depth": cfg.max_depth_m,
-                          "min_channels": cfg.min_channels, "activation": cfg.activation,
-                          "image_skip": cfg.image_skip},
+    config = {"network": SlimmableDepthNet.from_config(cfg).config(),
               "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
               "dataset": {"dir": str(Path(dataset).resolve()), "n_train": len(train_ds), "n_val": len(val_ds)}}
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "config.json"
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
-        # folders from before the floor, the activation, the image skip and the validation subset
-        before = {"min_channels": 1, "activation": "selu", "image_skip": False}
-        old_network = {**before, **old.get("network", {})}
-        old_train = {**before, "val_images": 0, **old.get("train", {})}
+        old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
+        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, **old.get("train", {})}  # nor the val subset
         if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
@@ -342,10 +342,10 @@ def model_spec(folder: str | Path) -> ModelSpec:
     path = Path(folder) / "config.json"
     try:
         c = json.loads(path.read_text())
-        net, image = c["network"], c["image"]
+        net, image = {**NETWORK_BEFORE_SWITCHES, **c["network"]}, c["image"]
         return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
-                         int(image["height_px"]), int(image["width_px"]), int(net.get("min_channels", 1)),
-                         str(net.get("activation", "selu")), bool(net.get("image_skip", False)))
+                         int(image["height_px"]), int(image["width_px"]), int(net["min_channels"]),
+                         str(net["activation"]), bool(net["image_skip"]))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:
