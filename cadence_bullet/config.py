@@ -310,6 +310,15 @@ class MDEConfig:
     0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170 with; R2 without sky +0.03 to +0.07 at every width.
     It adds 27 multiply-accumulates per pixel and active head channel: priced sizes 67.2 / 35.1 / 28.8
     / 27.4 against 64 / 32 / 24.9 / 23.4 (perception.network.priced_size); 1.14x the training time."""
+    encoder_residuals: int = 1
+    """Residual 3x3 blocks x + act(bn(conv(x))) after each encoder stage at 1/4, 1/8 and 1/16
+    resolution (perception.network.RESIDUAL_STAGES; 0: DGNLNet's encoder, one convolution a stage, the
+    paper preset's). Short budget (3 epochs of 3,000 images, 2,000 test images), seeds 0 / 7, AbsRel
+    at rho 1 / 1/2 / 1/4 / 1/8: none 0.142 / 0.159 / 0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170;
+    one 0.137 / 0.149 / 0.159 / 0.169 and 0.132 / 0.136 / 0.149 / 0.158; two 0.132 / 0.150 / 0.162 /
+    0.167 and 0.132 / 0.147 / 0.159 / 0.173; one also at 1/2 resolution (seed 0) 0.133 / 0.147 / 0.159 /
+    0.169. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes rise, see
+    perception.network.priced_size) and 1.10x the time of a training step."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
@@ -338,6 +347,7 @@ class MDEConfig:
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
         _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
         _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
+        _check(self.encoder_residuals >= 0, f"mde.encoder_residuals must be >= 0, got {self.encoder_residuals}")
         counts = (self.max_train_images, self.bn_calibration_images, self.val_images)
         _check(self.lr > 0 and self.weight_decay >= 0 and min(counts) >= 0,
                "mde lr > 0, decay >= 0, image counts >= 0")
@@ -711,7 +721,7 @@ PRESETS: dict[str, Preset] = {
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
                       min_channels=1, grad_weight=0.0, augment=True, activation="selu", image_skip=False,
-                      val_images=0),
+                      encoder_residuals=0, val_images=0),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -44,7 +44,8 @@ def run(seed: int = 7, log=print) -> dict:
     res = benchmark([(floored, r) for r in q.mde.rhos], images, warmup=5, repeats=5, seed=seed)
     out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
                                  for r, m in zip(q.mde.rhos, res, strict=True)}
-    shape = f"channel floor {q.mde.min_channels}, image skip {'on' if q.mde.image_skip else 'off'}"
+    shape = (f"channel floor {q.mde.min_channels}, image skip {'on' if q.mde.image_skip else 'off'}, "
+             f"{q.mde.encoder_residuals} encoder residual block(s) a stage")
     log(f"quick, {shape}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in out["latency_ms_floored"].items()))
 
     # the depth head at a floored narrow width (quick: 4 channels -> 1 at full resolution), forward and
@@ -77,7 +78,7 @@ def run(seed: int = 7, log=print) -> dict:
     # glibc's default malloc, then with freed memory retained (what train_mde sets; it cannot be undone in a
     # process, so it is measured second), in both layouts; mde.memory_format "auto" picks one by the CPU
     from cadence_bullet.malloc import retain_freed_memory
-    from cadence_bullet.perception.train import memory_format, step_widths, train_step
+    from cadence_bullet.perception.train import make_optimizer, memory_format, step_widths, train_step
 
     q = get_preset("quick").mde
     cam, bs = get_preset("quick").camera, q.batch_size
@@ -88,7 +89,7 @@ def run(seed: int = 7, log=print) -> dict:
 
     def images_per_s(layout: torch.memory_format) -> float:
         net = SlimmableDepthNet.from_config(q).to(memory_format=layout)
-        opt = torch.optim.AdamW(net.parameters(), 1e-3)
+        opt = make_optimizer(net, q)
         xs = x.contiguous(memory_format=layout)
 
         def step():

@@ -7,8 +7,10 @@ features of equal width; head Conv3x3 (a/8) + Conv1x1 -> 1, sigmoid, times max_d
 batch norm + an activation (DGNLNet's SELU, or ReLU) after every hidden layer. ``image_skip`` (not
 DGNLNet's) adds a Conv3x3 3 -> a/8 of the normalised image to the head's convolution, before its norm:
 the first encoder layer halves the resolution, so without it the head sees the image's full-resolution
-detail only through the decoder. At width rho every hidden layer keeps its first ceil(rho * C)
-channels; the RGB input and the depth output keep theirs.
+detail only through the decoder. ``encoder_residuals`` (not DGNLNet's) adds that many residual blocks
+x + act(bn(Conv3x3(x))) after each encoder stage at 1/4 resolution and below (RESIDUAL_STAGES): DGNLNet
+goes from pixels to 1/16 resolution in four single convolutions. At width rho every hidden layer keeps
+its first ceil(rho * C) channels; the RGB input and the depth output keep theirs.
 A static network is the same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
 
 ``min_channels`` > 1 (not the paper's) keeps at least that many channels in every hidden layer: at
@@ -34,6 +36,11 @@ RGB_STD = (0.229, 0.224, 0.225)
 ACTIVATIONS = {"relu": nn.ReLU, "selu": nn.SELU}
 """The activation modules by the names config.DEPTH_ACTIVATIONS lists (besides ``auto``)."""
 assert set(ACTIVATIONS) | {"auto"} == set(DEPTH_ACTIVATIONS), "config.DEPTH_ACTIVATIONS and ACTIVATIONS disagree"
+RESIDUAL_STAGES = (1, 2, 3)
+"""The encoder stages (0: the first, at 1/2 resolution) that ``encoder_residuals`` deepens: those at
+1/4, 1/8 and 1/16 resolution, where a 3x3 convolution of the stage's width costs 1.5 M
+multiply-accumulates at quick's alpha 64 (at 1/2 resolution an 8-channel one is slow per
+multiply-accumulate on a CPU; config.MDEConfig.encoder_residuals has the measurements)."""
 RELU_MIN_CHANNELS = 4
 """``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
 narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""
@@ -57,12 +64,14 @@ class SlimmableDepthNet(nn.Module):
             paper's ceil(rho * C)).
         activation: after every hidden layer's norm, one of ACTIVATIONS (``selu``: DGNLNet's).
         image_skip: the head also convolves the normalised image (at full resolution).
+        encoder_residuals: residual 3x3 blocks after each encoder stage of RESIDUAL_STAGES (0: DGNLNet's).
 
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
     def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
-                 min_channels: int = 1, activation: str = "selu", image_skip: bool = False):
+                 min_channels: int = 1, activation: str = "selu", image_skip: bool = False,
+                 encoder_residuals: int = 0):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
@@ -71,6 +80,8 @@ class SlimmableDepthNet(nn.Module):
             raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
         if int(min_channels) < 1:
             raise ValueError(f"min_channels {min_channels} must be >= 1")
+        if int(encoder_residuals) < 0:
+            raise ValueError(f"encoder_residuals {encoder_residuals} must be >= 0")
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation {activation!r} is not one of {', '.join(ACTIVATIONS)}")
         self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
@@ -81,6 +92,13 @@ class SlimmableDepthNet(nn.Module):
         self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0, min_channels=m)
                                   for i in range(4)])
         self.enc_bn = nn.ModuleList([bn(c) for c in enc[1:]])
+        self.encoder_residuals = k = int(encoder_residuals)
+        # res[i]: the blocks after encoder stage i (empty outside RESIDUAL_STAGES)
+        self.res = nn.ModuleList([nn.ModuleList([SlimConv2d(c, c, 3, 1, 1, min_channels=m)
+                                                 for _ in range(k if i in RESIDUAL_STAGES else 0)])
+                                  for i, c in enumerate(enc[1:])])
+        self.res_bn = nn.ModuleList([nn.ModuleList([bn(c) for _ in range(k if i in RESIDUAL_STAGES else 0)])
+                                     for i, c in enumerate(enc[1:])])
         self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d, min_channels=m) for d in (2, 4, 2)])
         self.mid_bn = nn.ModuleList([bn(a) for _ in range(3)])
         dec = [a, a // 2, a // 4, a // 8, a // 8]
@@ -99,9 +117,10 @@ class SlimmableDepthNet(nn.Module):
     @classmethod
     def from_config(cls, cfg) -> SlimmableDepthNet:
         """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved,
-        image skip)."""
+        image skip, encoder residuals)."""
         activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
-        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip)
+        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip,
+                   cfg.encoder_residuals)
 
     @property
     def rho(self) -> float:
@@ -118,8 +137,10 @@ class SlimmableDepthNet(nn.Module):
         if ph or pw:
             x = nn.functional.pad(x, (0, pw, 0, ph), mode="replicate")
         image, skips = x, []
-        for conv, bn in zip(self.enc, self.enc_bn, strict=True):
+        for conv, bn, res, res_bn in zip(self.enc, self.enc_bn, self.res, self.res_bn, strict=True):
             x = self.act(bn(conv(x)))
+            for block, block_bn in zip(res, res_bn, strict=True):
+                x = x + self.act(block_bn(block(x)))
             skips.append(x)
         for conv, bn in zip(self.mid, self.mid_bn, strict=True):
             x = self.act(bn(conv(x)))
@@ -136,10 +157,12 @@ class SlimmableDepthNet(nn.Module):
 
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
-                "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip}
+                "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip,
+                "encoder_residuals": self.encoder_residuals}
 
 
-def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1, image_skip: bool = False) -> int:
+def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1, image_skip: bool = False,
+         encoder_residuals: int = 0) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
@@ -147,6 +170,8 @@ def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1,
     total, chans = 0, [3, c(a // 8), c(a // 4), c(a // 2), c(a)]
     for i in range(4):
         total += (h >> (i + 1)) * (w >> (i + 1)) * chans[i] * chans[i + 1] * 16
+        if i in RESIDUAL_STAGES:
+            total += encoder_residuals * (h >> (i + 1)) * (w >> (i + 1)) * chans[i + 1] ** 2 * 9
     total += 3 * (h >> 4) * (w >> 4) * c(a) * c(a) * 9
     dec = [c(a), c(a // 2), c(a // 4), c(a // 8), c(a // 8)]
     for i in range(4):
@@ -158,16 +183,16 @@ def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1,
 
 
 def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128,
-                image_skip: bool = False) -> float:
+                image_skip: bool = False, encoder_residuals: int = 0) -> float:
     """The network size an energy profile prices width rho at: alpha * rho for DGNLNet's shape under
-    the paper's rule (``min_channels`` 1, no image skip); otherwise the size of DGNLNet's static network
-    (rho 1, no skip) of equal multiply-accumulates, log-linear between the static sizes alpha * 2^k (up
-    to 4 alpha; never below alpha * rho). The image size sets how much the full-resolution layers weigh
-    (quick's 72 x 128 by default)."""
+    the paper's rule (``min_channels`` 1, no image skip, no encoder residuals); otherwise the size of
+    DGNLNet's static network (rho 1, no skip, no residuals) of equal multiply-accumulates, log-linear
+    between the static sizes alpha * 2^k (up to 4 alpha; never below alpha * rho). The image size sets
+    how much the full-resolution layers weigh (quick's 72 x 128 by default)."""
     nominal = alpha * rho
-    if (min_channels <= 1 and not image_skip) or rho == 0:
+    if (min_channels <= 1 and not image_skip and not encoder_residuals) or rho == 0:
         return nominal
-    target = macs(alpha, rho, height, width, min_channels, image_skip)
+    target = macs(alpha, rho, height, width, min_channels, image_skip, encoder_residuals)
     sizes = [4 * alpha / 2**k for k in range(14) if 4 * alpha / 2**k >= 1]  # static sizes, largest first
     work = [macs(max(round(s), 1), 1.0, height, width) for s in sizes]
     for big, small, w_big, w_small in zip(sizes, sizes[1:], work, work[1:], strict=False):

@@ -36,9 +36,9 @@ from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size, resolve_activation
 from cadence_bullet.perception.slim import calibrate_batch_norm
 
-NETWORK_BEFORE_SWITCHES = {"min_channels": 1, "activation": "selu", "image_skip": False}
-"""What a model folder's config.json from before the channel floor, the activation switch and the
-image skip means by leaving them out: the paper's network."""
+NETWORK_BEFORE_SWITCHES = {"min_channels": 1, "activation": "selu", "image_skip": False, "encoder_residuals": 0}
+"""What a model folder's config.json from before the channel floor, the activation switch, the
+image skip and the encoder residuals means by leaving them out: the paper's network."""
 
 LOSS_FLOOR_M = 0.5
 """Depths are floored here (metres) before a log or an inverse: the camera's near plane is 0.1 m,
@@ -195,6 +195,16 @@ def _selection_metric(loss: str) -> str:
     return "rmse" if loss == "l1" else "abs_rel"
 
 
+def make_optimizer(net: SlimmableDepthNet, cfg: MDEConfig) -> torch.optim.Optimizer:
+    """AdamW over the network's parameters with ``cfg``'s learning rate and weight decay.
+
+    ``foreach``: one op per step for all ~200 parameter tensors (3 against 6-8 ms of a quick step as a
+    loop of small ops). Not ``fused``: its kernel leaves the parameters' version counters alone, and the
+    slimmed layers' inference caches (perception.slim) key on them, so narrow widths would be validated
+    with stale weights."""
+    return torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, foreach=True)
+
+
 def _save_checkpoint(path: Path, net, opt, sched, state: dict) -> None:
     buf = io.BytesIO()
     torch.save({"model": net.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
@@ -247,7 +257,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
             return {"best_epoch": best["epoch"], "epochs": len(history), "val": best["val"]}
     torch.manual_seed(seed)
     net = SlimmableDepthNet.from_config(cfg)
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = make_optimizer(net, cfg)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
     state = {"epoch": 0, "best_loss": math.inf, "best_epoch": -1, "bad_epochs": 0, "history": []}
     if last.is_file():
@@ -314,8 +324,8 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
 @dataclass(frozen=True)
 class ModelSpec:
     """What a model folder holds: the network's alpha, its widths (largest first), the depth range
-    (metres), the image size it was trained on (pixels), its channel floor, its activation and its
-    image skip."""
+    (metres), the image size it was trained on (pixels), its channel floor, its activation, its
+    image skip and its encoder residual blocks per stage."""
 
     alpha: int
     rhos: tuple[float, ...]
@@ -325,15 +335,17 @@ class ModelSpec:
     min_channels: int = 1
     activation: str = "selu"
     image_skip: bool = False
+    encoder_residuals: int = 0
 
     def network(self) -> SlimmableDepthNet:
         """A freshly initialised network of this shape (load weights into it)."""
         return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation,
-                                 self.image_skip)
+                                 self.image_skip, self.encoder_residuals)
 
     def priced_size(self, rho: float) -> float:
         """The network size an energy profile prices width rho at (perception.network.priced_size)."""
-        return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px, self.image_skip)
+        return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px, self.image_skip,
+                           self.encoder_residuals)
 
 
 def model_spec(folder: str | Path) -> ModelSpec:
@@ -345,7 +357,7 @@ def model_spec(folder: str | Path) -> ModelSpec:
         net, image = {**NETWORK_BEFORE_SWITCHES, **c["network"]}, c["image"]
         return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
                          int(image["height_px"]), int(image["width_px"]), int(net["min_channels"]),
-                         str(net["activation"]), bool(net["image_skip"]))
+                         str(net["activation"]), bool(net["image_skip"]), int(net["encoder_residuals"]))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:

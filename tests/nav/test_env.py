@@ -121,7 +121,12 @@ def test_baselines_run_on_every_path(nav_data):
 @pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
 def test_live_backend_gives_the_cached_observations(nav_data, mode):
     """Same episodes, same actions: the live backend (PyBullet drone and camera, the network in
-    the loop) and the cache give identical observations, rewards and infos on the tiny world."""
+    the loop) and the cache give the same observations, rewards and infos on the tiny world.
+
+    The rendered depth is identical; the network's is within one level of the observation's uint8
+    depth on a few pixels: the cache predicts batches of 64 in worker processes, the live backend one
+    image, and oneDNN's convolutions sum in an order that follows the batch and the threads (the
+    tiny network's depth in cm: 15-32 of 147,456 values 1 cm apart between batch 64 and batch 1)."""
     cache, paths, cfg = nav_data
     cached = CadenceNavEnv(cache, paths, cfg, mode=mode)
     live = CadenceNavEnv(cache, paths, cfg, mode=mode, backend="live")
@@ -133,7 +138,11 @@ def test_live_backend_gives_the_cached_observations(nav_data, mode):
         o2, i2 = live.reset(options={"split": "val", "index": index})
         for _ in range(12):
             for k in o1:
-                assert np.array_equal(o1[k], o2[k]), (index, steps, k)
+                if k == "depth" and mode != "ground_truth":
+                    gap = np.abs(o1[k].astype(np.int16) - o2[k].astype(np.int16))
+                    assert gap.max() <= 1 and np.mean(gap > 0) < 0.002, (index, steps, gap.max(), np.mean(gap > 0))
+                else:
+                    assert np.array_equal(o1[k], o2[k]), (index, steps, k)
             assert {k: i1[k] for k in i1} == {k: i2[k] for k in i2}
             a = int(gen.integers(cached.action_space.n))
             o1, r1, te1, tr1, i1 = cached.step(a)

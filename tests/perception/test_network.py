@@ -24,10 +24,11 @@ def test_output_shape_and_range_at_every_width(rho):
     assert float(out.detach().min()) >= 0.0 and float(out.detach().max()) <= 255.0
 
 
-def test_slimmed_net_equals_a_standalone_smaller_net_with_the_same_weights():
+@pytest.mark.parametrize("residuals", [0, 2])
+def test_slimmed_net_equals_a_standalone_smaller_net_with_the_same_weights(residuals):
     torch.manual_seed(0)
-    big = SlimmableDepthNet(64, (1.0, 0.5)).eval()
-    small = SlimmableDepthNet(32, (1.0,)).eval()
+    big = SlimmableDepthNet(64, (1.0, 0.5), encoder_residuals=residuals).eval()
+    small = SlimmableDepthNet(32, (1.0,), encoder_residuals=residuals).eval()
     sd = small.state_dict()
     for name, w in big.state_dict().items():
         if name.endswith("num_batches_tracked"):
@@ -202,6 +203,36 @@ def test_the_image_skip_feeds_the_head_the_full_resolution_image_and_is_priced_f
         assert priced_size(64, rho, 4, image_skip=True) > priced_size(64, rho, 4)
     assert 64 < priced_size(64, 1.0, 4, image_skip=True) < 128
     assert priced_size(64, 1.0, 1, image_skip=True) > 64  # priced for its work under the paper's rule too
+
+
+def test_encoder_residual_blocks_deepen_the_low_resolution_stages_and_are_priced_for_their_work():
+    torch.manual_seed(0)
+    plain = SlimmableDepthNet(32, RHOS, min_channels=4)
+    deep = SlimmableDepthNet(32, RHOS, min_channels=4, encoder_residuals=2)
+    # two 3x3 blocks of the stage's width after the stages at 1/4, 1/8, 1/16 (8, 16, 32 channels), none at 1/2
+    assert [[b.conv.weight.shape for b in stage] for stage in deep.res] == \
+        [[], [(8, 8, 3, 3)] * 2, [(16, 16, 3, 3)] * 2, [(32, 32, 3, 3)] * 2]
+    missing = deep.load_state_dict(plain.state_dict(), strict=False).missing_keys
+    assert missing and all(k.startswith(("res.", "res_bn.")) for k in missing)  # the only new weights
+    x = _rgb()
+    for net in (plain, deep):
+        net.eval().set_width(0.25)
+    assert deep(x).shape == (2, 1, 36, 64) and not torch.allclose(deep(x), plain(x))
+    with torch.no_grad():  # zero blocks (and fresh norms: mean 0, var 1, shift 0) add act(0) = 0: DGNLNet's encoder
+        for stage in deep.res:
+            for block in stage:
+                block.conv.weight.zero_()
+                block.conv.bias.zero_()
+    torch.testing.assert_close(deep(x), plain(x), rtol=0, atol=0)
+    assert SlimmableDepthNet(**deep.config()).config() == deep.config() and deep.config()["encoder_residuals"] == 2
+    with pytest.raises(ValueError, match="encoder_residuals"):
+        SlimmableDepthNet(32, RHOS, encoder_residuals=-1)
+    # their work: blocks x 9 x channels^2 per pixel of each deepened stage (quick's padded 80 x 128)
+    for rho, chans in ((1.0, (16, 32, 64)), (0.125, (4, 4, 8))):
+        extra = sum(80 * 128 // 4**s * c * c * 9 for s, c in zip((2, 3, 4), chans, strict=True))
+        assert macs(64, rho, 72, 128, 4, encoder_residuals=2) - macs(64, rho, 72, 128, 4) == 2 * extra
+        assert priced_size(64, rho, 4, encoder_residuals=1) > priced_size(64, rho, 4)
+    assert priced_size(64, 1.0, 1, encoder_residuals=1) > 64  # priced for its work under the paper's rule too
 
 
 def test_one_channel_head_matches_a_convolution():

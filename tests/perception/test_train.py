@@ -14,7 +14,7 @@ from cadence_bullet.data.collect import collect_rgbd
 from cadence_bullet.errors import ConfigError
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
-from cadence_bullet.perception.train import load_model, model_spec, train_mde, train_step
+from cadence_bullet.perception.train import load_model, make_optimizer, model_spec, train_mde, train_step
 from cadence_bullet.world.build import generate_world
 
 
@@ -164,6 +164,32 @@ def test_a_step_lowers_every_widths_loss():
     assert all(last[r] < first[r] for r in (1.0, 0.5))
 
 
+@pytest.mark.numerics
+def test_the_training_optimizer_keeps_the_narrow_widths_inference_weights_fresh():
+    # a slimmed layer keeps a contiguous copy of its weight slice for inference, keyed on the weights'
+    # version counters: the optimizer must bump them (torch's fused AdamW does not), or every validation
+    # after the first runs the narrow widths with the first one's weights
+    cfg = get_preset("tiny").mde
+    torch.manual_seed(0)
+    net = SlimmableDepthNet.from_config(cfg)
+    opt = make_optimizer(net, cfg)
+    x = torch.randint(0, 256, (4, 3, 36, 64), dtype=torch.uint8)
+    y = x.float().mean(1, keepdim=True) / 4 + 1
+    narrow = min(net.rhos)
+    net.eval().set_width(narrow)
+    with torch.no_grad():
+        before = net(x)  # fills the inference caches
+    train_step(net, opt, x, y, loss=cfg.loss)
+    fresh = SlimmableDepthNet.from_config(cfg)
+    fresh.load_state_dict(net.state_dict())
+    with torch.no_grad():
+        net.eval().set_width(narrow)
+        fresh.eval().set_width(narrow)
+        after, want = net(x), fresh(x)
+    assert not torch.equal(after, before)
+    torch.testing.assert_close(after, want, rtol=0, atol=0)  # the same weights, the same ops
+
+
 def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
     cfg = get_preset("tiny").mde  # alpha 16, 2 epochs
     full = train_mde(tiny_ds, tmp_path / "full", cfg, seed=0, progress=False, log=lambda *a: None)
@@ -235,19 +261,21 @@ def test_validation_runs_on_a_draw_of_val_images(tiny_ds, tmp_path):
 
 def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_paper(tiny_ds, tmp_path):
     cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu",
-                                                   "image_skip": False, "val_images": 0})
+                                                   "image_skip": False, "encoder_residuals": 0, "val_images": 0})
     first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
     path = tmp_path / "m" / "config.json"
     old = json.loads(path.read_text())
-    for part in ("network", "train"):  # as written before the floor, the activation and the image skip
-        del old[part]["min_channels"], old[part]["activation"], old[part]["image_skip"]
+    for part in ("network", "train"):  # as written before the floor, the activation, the skip, the residuals
+        for key in ("min_channels", "activation", "image_skip", "encoder_residuals"):
+            del old[part][key]
     del old["train"]["val_images"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
-    assert (spec.min_channels, spec.activation, spec.image_skip) == (1, "selu", False) and net.image_conv is None
+    assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals) == (1, "selu", False, 0)
+    assert net.image_conv is None and not any(len(stage) for stage in net.res)
     assert isinstance(net.act, torch.nn.SELU)
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
-    for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}):  # not what it was trained with
+    for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}, {"encoder_residuals": 1}):
         with pytest.raises(Exception, match="other settings"):
             train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
@@ -295,16 +323,19 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     for f in ("r2_curves.png", "depth_examples.png", "r2_table.md", "finding.md", "results.json"):
         assert (tmp_path / "x" / f).stat().st_size > 100, f
     assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
-    # configuration I keeps the preset's channel floor and image skip, priced as DGNLNet's static size
-    # of equal work; configuration II the paper's rule and head (its point is sizes 2 and 1), priced at
-    # alpha x rho; ``auto`` gives every network here SELU (at alpha 16 the full-resolution layers have 2
-    # channels)
+    # configuration I keeps the preset's channel floor, image skip and residual blocks, priced as
+    # DGNLNet's static size of equal work; configuration II the paper's rule, head and encoder (its point
+    # is sizes 2 and 1), priced at alpha x rho; ``auto`` gives every network here SELU (at alpha 16 the
+    # full-resolution layers have 2 channels)
     assert base.min_channels > 1 and base.activation == "auto" and base.image_skip
     assert {model_spec(tmp_path / "x" / n).activation for n in res} == {"selu"}
     assert [model_spec(tmp_path / "x" / n).image_skip for n in ("slim-I", "slim-II")] == [True, False]
+    assert [model_spec(tmp_path / "x" / n).encoder_residuals for n in ("slim-I", "slim-II")] == \
+        [base.encoder_residuals, 0] and base.encoder_residuals > 0
     slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
-    assert slim_i["1"] == priced_size(16, 1.0, base.min_channels, 36, 64, image_skip=True) > 16
-    assert slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64, image_skip=True) > \
+    shape_i = dict(image_skip=True, encoder_residuals=base.encoder_residuals)
+    assert slim_i["1"] == priced_size(16, 1.0, base.min_channels, 36, 64, **shape_i) > 16
+    assert slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64, **shape_i) > \
         priced_size(16, 0.125, base.min_channels, 36, 64) > 2
     assert slim_ii == {"1": 16, "0.03125": 0.5, "0.015625": 0.25}
     assert f"| slim-I (rho 0.125) | {slim_i['0.125']:.3g} |" in (tmp_path / "x" / "r2_table.md").read_text()
