@@ -317,8 +317,12 @@ class MDEConfig:
     at rho 1 / 1/2 / 1/4 / 1/8: none 0.142 / 0.159 / 0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170;
     one 0.137 / 0.149 / 0.159 / 0.169 and 0.132 / 0.136 / 0.149 / 0.158; two 0.132 / 0.150 / 0.162 /
     0.167 and 0.132 / 0.147 / 0.159 / 0.173; one also at 1/2 resolution (seed 0) 0.133 / 0.147 / 0.159 /
-    0.169. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes rise, see
-    perception.network.priced_size) and 1.10x the time of a training step."""
+    0.169. The committed quick model, against the same recipe without: AbsRel 0.088 -> 0.0805 at rho
+    1, 0.136 -> 0.127 at rho 1/8, near AbsRel 0.131 -> 0.119 and 0.208 -> 0.192, but R2 without sky
+    0.842 -> 0.807 at rho 1/8. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes
+    73.2 / 37.9 / 29.7 / 27.9 against 67.2 / 35.1 / 28.8 / 27.4: perception.network.priced_size) and
+    1.10x the time of a training step. Two of eight 3-epoch runs with blocks lost the sky at the narrow
+    widths (README, "A trap at the narrow widths in short runs")."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
