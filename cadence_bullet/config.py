@@ -322,7 +322,18 @@ class MDEConfig:
     0.842 -> 0.807 at rho 1/8. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes
     73.2 / 37.9 / 29.7 / 27.9 against 67.2 / 35.1 / 28.8 / 27.4: perception.network.priced_size) and
     1.10x the time of a training step. Two of eight 3-epoch runs with blocks lost the sky at the narrow
-    widths (README, "A trap at the narrow widths in short runs")."""
+    widths (README, "A trap at the narrow widths, and the signed head": mde.signed_head)."""
+    signed_head: bool = True
+    """The depth output reads the head's normalised features with both signs, relu(x) and relu(-x),
+    each by its own 1x1 weights, in place of the activation and one 1x1 convolution (False: DGNLNet's,
+    the paper preset's; perception.network.SIGNED_HEAD_WHY). Quick short budget (3 epochs of 3,000
+    images), AbsRel at rho 1 / 1/2 / 1/4 / 1/8: seed 0 0.143 / 0.262 / 0.274 / 0.281 without (the
+    narrow widths trapped, every sky pixel at 172.6 m; a per-width output bias did not free them: 0.224
+    / 0.238 / 0.247 at the narrow widths) and 0.138 / 0.150 / 0.159 / 0.176 with; seed 7 0.130 / 0.156
+    / 0.173 / 0.181 and 0.139 / 0.154 / 0.164 / 0.169. Full budget (the committed quick model, seed
+    7): AbsRel 0.0805 / 0.100 / 0.115 / 0.127 -> 0.0798 / 0.097 / 0.114 / 0.126, R2 without sky at rho
+    1/8 0.807 -> 0.838; at seed 0 the narrow widths keep the sky (rho 1/8 0.151 -> 0.132). Adds one
+    multiply-accumulate per pixel and active head channel, and 1.04-1.17x a training step."""
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
@@ -725,7 +736,7 @@ PRESETS: dict[str, Preset] = {
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
                       min_channels=1, grad_weight=0.0, augment=True, activation="selu", image_skip=False,
-                      encoder_residuals=0, val_images=0),
+                      encoder_residuals=0, signed_head=False, val_images=0),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -45,7 +45,8 @@ def run(seed: int = 7, log=print) -> dict:
     out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
                                  for r, m in zip(q.mde.rhos, res, strict=True)}
     shape = (f"channel floor {q.mde.min_channels}, image skip {'on' if q.mde.image_skip else 'off'}, "
-             f"{q.mde.encoder_residuals} encoder residual block(s) a stage")
+             f"{q.mde.encoder_residuals} encoder residual block(s) a stage, "
+             f"{'signed' if q.mde.signed_head else 'unsigned'} head")
     log(f"quick, {shape}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in out["latency_ms_floored"].items()))
 
     # the depth head at a floored narrow width (quick: 4 channels -> 1 at full resolution), forward and

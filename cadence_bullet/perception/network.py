@@ -9,8 +9,12 @@ DGNLNet's) adds a Conv3x3 3 -> a/8 of the normalised image to the head's convolu
 the first encoder layer halves the resolution, so without it the head sees the image's full-resolution
 detail only through the decoder. ``encoder_residuals`` (not DGNLNet's) adds that many residual blocks
 x + act(bn(Conv3x3(x))) after each encoder stage at 1/4 resolution and below (RESIDUAL_STAGES): DGNLNet
-goes from pixels to 1/16 resolution in four single convolutions. At width rho every hidden layer keeps
-its first ceil(rho * C) channels; the RGB input and the depth output keep theirs.
+goes from pixels to 1/16 resolution in four single convolutions. ``signed_head`` (not DGNLNet's) reads
+the head's normalised features with both signs, a 1x1 convolution of relu(x) plus one of relu(-x), in
+place of the activation and one 1x1 convolution: with one sign a narrow width whose few output weights
+share a sign can only move its depth one way from the bias, and is trapped where its features die
+(SIGNED_HEAD_WHY). At width rho every hidden layer keeps its first ceil(rho * C) channels; the RGB input
+and the depth output keep theirs.
 A static network is the same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
 
 ``min_channels`` > 1 (not the paper's) keeps at least that many channels in every hidden layer: at
@@ -41,6 +45,12 @@ RESIDUAL_STAGES = (1, 2, 3)
 1/4, 1/8 and 1/16 resolution, where a 3x3 convolution of the stage's width costs 1.5 M
 multiply-accumulates at quick's alpha 64 (at 1/2 resolution an 8-channel one is slow per
 multiply-accumulate on a CPU; config.MDEConfig.encoder_residuals has the measurements)."""
+SIGNED_HEAD_WHY = """Measured trap (quick, seed 0, 3 epochs of 3,000 images, unsigned head): at rho 1/2, 1/4, 1/8
+every sky pixel at 172.6 m, the output bias alone; delta < 1.25 0.39-0.42. Inside (the same init with a
+per-width output offset, which stopped at 200 m): the full width had put the sky into head channels 6 and
+7, outside the first four the narrow widths keep, whose output weights were all negative and which were
+below zero, so dead after the ReLU, on 98 % of the sky pixels: no gradient reached them. Signed, seed 0
+escapes in the short budget and at the full budget never loses the sky (README, "A trap")."""
 RELU_MIN_CHANNELS = 4
 """``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
 narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""
@@ -65,13 +75,15 @@ class SlimmableDepthNet(nn.Module):
         activation: after every hidden layer's norm, one of ACTIVATIONS (``selu``: DGNLNet's).
         image_skip: the head also convolves the normalised image (at full resolution).
         encoder_residuals: residual 3x3 blocks after each encoder stage of RESIDUAL_STAGES (0: DGNLNet's).
+        signed_head: the depth output reads relu(x) and relu(-x) of the head's normalised features
+            (False: the activation and one 1x1 convolution, DGNLNet's).
 
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
     def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
                  min_channels: int = 1, activation: str = "selu", image_skip: bool = False,
-                 encoder_residuals: int = 0):
+                 encoder_residuals: int = 0, signed_head: bool = False):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
@@ -107,6 +119,9 @@ class SlimmableDepthNet(nn.Module):
         self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
         self.head_bn = bn(a // 8)
         self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
+        self.signed_head = bool(signed_head)
+        # the readout of relu(-x); its bias adds to out's (both start at PyTorch's default init)
+        self.out_negative = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m) if signed_head else None
         self.image_skip = bool(image_skip)
         self.image_conv = SlimConv2d(3, a // 8, 3, 1, 1, slim_in=False, min_channels=m) if image_skip else None
         self.activation = activation
@@ -117,10 +132,10 @@ class SlimmableDepthNet(nn.Module):
     @classmethod
     def from_config(cls, cfg) -> SlimmableDepthNet:
         """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved,
-        image skip, encoder residuals)."""
+        image skip, encoder residuals, signed head)."""
         activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
         return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip,
-                   cfg.encoder_residuals)
+                   cfg.encoder_residuals, cfg.signed_head)
 
     @property
     def rho(self) -> float:
@@ -151,18 +166,22 @@ class SlimmableDepthNet(nn.Module):
         x = self.head(x)
         if self.image_conv is not None:
             x = x + self.image_conv(image)
-        x = self.act(self.head_bn(x))
-        d = torch.sigmoid(self.out(x)) * self.max_depth
+        x = self.head_bn(x)
+        if self.out_negative is not None:
+            z = self.out(torch.relu(x)) + self.out_negative(torch.relu(-x))
+        else:
+            z = self.out(self.act(x))
+        d = torch.sigmoid(z) * self.max_depth
         return d[:, :, :h, :w]
 
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
                 "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip,
-                "encoder_residuals": self.encoder_residuals}
+                "encoder_residuals": self.encoder_residuals, "signed_head": self.signed_head}
 
 
 def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1, image_skip: bool = False,
-         encoder_residuals: int = 0) -> int:
+         encoder_residuals: int = 0, signed_head: bool = False) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
@@ -176,23 +195,23 @@ def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1,
     dec = [c(a), c(a // 2), c(a // 4), c(a // 8), c(a // 8)]
     for i in range(4):
         total += (h >> (4 - i)) * (w >> (4 - i)) * dec[i] * dec[i + 1] * 16
-    total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8))
+    total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8) * (2 if signed_head else 1))
     if image_skip:
         total += h * w * 3 * c(a // 8) * 9
     return int(total)
 
 
 def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128,
-                image_skip: bool = False, encoder_residuals: int = 0) -> float:
+                image_skip: bool = False, encoder_residuals: int = 0, signed_head: bool = False) -> float:
     """The network size an energy profile prices width rho at: alpha * rho for DGNLNet's shape under
-    the paper's rule (``min_channels`` 1, no image skip, no encoder residuals); otherwise the size of
-    DGNLNet's static network (rho 1, no skip, no residuals) of equal multiply-accumulates, log-linear
+    the paper's rule (``min_channels`` 1, no image skip, no encoder residuals, no signed head); otherwise
+    the size of DGNLNet's static network (rho 1, none of those) of equal multiply-accumulates, log-linear
     between the static sizes alpha * 2^k (up to 4 alpha; never below alpha * rho). The image size sets
     how much the full-resolution layers weigh (quick's 72 x 128 by default)."""
     nominal = alpha * rho
-    if (min_channels <= 1 and not image_skip and not encoder_residuals) or rho == 0:
+    if (min_channels <= 1 and not image_skip and not encoder_residuals and not signed_head) or rho == 0:
         return nominal
-    target = macs(alpha, rho, height, width, min_channels, image_skip, encoder_residuals)
+    target = macs(alpha, rho, height, width, min_channels, image_skip, encoder_residuals, signed_head)
     sizes = [4 * alpha / 2**k for k in range(14) if 4 * alpha / 2**k >= 1]  # static sizes, largest first
     work = [macs(max(round(s), 1), 1.0, height, width) for s in sizes]
     for big, small, w_big, w_small in zip(sizes, sizes[1:], work, work[1:], strict=False):

@@ -235,6 +235,39 @@ def test_encoder_residual_blocks_deepen_the_low_resolution_stages_and_are_priced
     assert priced_size(64, 1.0, 1, encoder_residuals=1) > 64  # priced for its work under the paper's rule too
 
 
+def test_a_signed_head_moves_a_narrow_width_both_ways_where_an_unsigned_one_is_stuck_at_its_bias():
+    torch.manual_seed(0)
+    plain = SlimmableDepthNet(32, RHOS, min_channels=4, activation="relu")
+    signed = SlimmableDepthNet(32, RHOS, min_channels=4, activation="relu", signed_head=True)
+    missing = signed.load_state_dict(plain.state_dict(), strict=False).missing_keys
+    assert missing == ["out_negative.conv.weight", "out_negative.conv.bias"]  # the only new weights
+    x = _rgb(h=72, w=128)
+    seen = {}
+    with torch.no_grad():  # the measured trap (SIGNED_HEAD_WHY): every head feature of rho 1/8 below zero
+        for net in (plain, signed):
+            net.eval().set_width(0.125)
+            hook = net.head_bn.register_forward_hook(lambda m, i, o: seen.__setitem__("in", i[0]))
+            net(x)
+            hook.remove()
+            # normalised with mean = each channel's maximum + 1 (variance 1, no affine shift): all below -1
+            net.head_bn.bns[-1].running_mean.copy_(seen["in"].amax(dim=(0, 2, 3)) + 1.0)
+    stuck, free = plain(x), signed(x)
+    assert float(stuck.max() - stuck.min()) == 0.0  # relu(x) = 0 everywhere: the depth is the bias alone
+    assert float(free.max() - free.min()) > 1.0  # relu(-x) still carries the image (metres)
+    with torch.no_grad():  # zero negative readout: the signed head is the unsigned one on relu(x)
+        signed.out_negative.conv.weight.zero_()
+        signed.out_negative.conv.bias.zero_()
+        for net in (plain, signed):
+            net.head_bn.bns[-1].running_mean.zero_()
+    torch.testing.assert_close(signed(x), plain(x), rtol=0, atol=0)
+    assert SlimmableDepthNet(**signed.config()).config() == signed.config() and signed.config()["signed_head"]
+    # its work: one more multiply-accumulate per pixel and active head channel (quick's padded 80 x 128)
+    for rho, channels in ((1.0, 8), (0.125, 4)):
+        assert macs(64, rho, 72, 128, 4, signed_head=True) - macs(64, rho, 72, 128, 4) == 80 * 128 * channels
+        assert priced_size(64, rho, 4, signed_head=True) > priced_size(64, rho, 4)
+    assert priced_size(64, 1.0, 1, signed_head=True) > 64  # priced for its work under the paper's rule too
+
+
 def test_one_channel_head_matches_a_convolution():
     torch.manual_seed(0)
     conv = SlimConv2d(8, 1, 1, slim_out=False)

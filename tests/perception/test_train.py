@@ -261,21 +261,24 @@ def test_validation_runs_on_a_draw_of_val_images(tiny_ds, tmp_path):
 
 def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_paper(tiny_ds, tmp_path):
     cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu",
-                                                   "image_skip": False, "encoder_residuals": 0, "val_images": 0})
+                                                   "image_skip": False, "encoder_residuals": 0, "signed_head": False,
+                                                   "val_images": 0})
     first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
     path = tmp_path / "m" / "config.json"
     old = json.loads(path.read_text())
-    for part in ("network", "train"):  # as written before the floor, the activation, the skip, the residuals
-        for key in ("min_channels", "activation", "image_skip", "encoder_residuals"):
+    for part in ("network", "train"):  # as written before the floor, the activation, the skip, the residuals, the head
+        for key in ("min_channels", "activation", "image_skip", "encoder_residuals", "signed_head"):
             del old[part][key]
     del old["train"]["val_images"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
-    assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals) == (1, "selu", False, 0)
-    assert net.image_conv is None and not any(len(stage) for stage in net.res)
+    assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals, spec.signed_head) == \
+        (1, "selu", False, 0, False)
+    assert net.image_conv is None and not any(len(stage) for stage in net.res) and net.out_negative is None
     assert isinstance(net.act, torch.nn.SELU)
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
-    for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}, {"encoder_residuals": 1}):
+    for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}, {"encoder_residuals": 1},
+                  {"signed_head": True}):
         with pytest.raises(Exception, match="other settings"):
             train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
@@ -332,8 +335,9 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     assert [model_spec(tmp_path / "x" / n).image_skip for n in ("slim-I", "slim-II")] == [True, False]
     assert [model_spec(tmp_path / "x" / n).encoder_residuals for n in ("slim-I", "slim-II")] == \
         [base.encoder_residuals, 0] and base.encoder_residuals > 0
+    assert [model_spec(tmp_path / "x" / n).signed_head for n in ("slim-I", "slim-II")] == [True, False]
     slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
-    shape_i = dict(image_skip=True, encoder_residuals=base.encoder_residuals)
+    shape_i = dict(image_skip=True, encoder_residuals=base.encoder_residuals, signed_head=True)
     assert slim_i["1"] == priced_size(16, 1.0, base.min_channels, 36, 64, **shape_i) > 16
     assert slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64, **shape_i) > \
         priced_size(16, 0.125, base.min_channels, 36, 64) > 2
