@@ -264,7 +264,8 @@ class MDEConfig:
     32 / 16 / 8 0.220 / 0.186 / 0.172; in an equal time batch 16 and 8 tie (0.176 / 0.172)."""
     lr: float = 1e-2
     """Peak learning rate (AdamW, cosine decay over the epochs). At 2e-3 the narrow widths barely learn
-    in a short budget (rho 1/8 near-range AbsRel 5.7 after 3 epochs of 3,000 images, 0.54 at 1e-2)."""
+    in a short budget (rho 1/8 near-range AbsRel 5.7 after 3 epochs of 3,000 images, 0.54 at 1e-2); 1.5e-2
+    with the signed head (README's probes): rho 1 AbsRel 0.137 -> 0.131 at seed 0, 0.128 -> 0.134 at seed 7."""
     weight_decay: float = 1e-4
     """AdamW weight decay."""
     patience: int = 10
@@ -282,7 +283,8 @@ class MDEConfig:
     grad_weight: float = 0.5
     """Weight of the gradient-matching term on log depth beside ``loss`` (0: off, the paper's;
     perception.train.gradient_loss): sharp depth edges where the truth has them. Short budget, rho 1
-    AbsRel 0.248 -> 0.220, R2 without sky 0.44 -> 0.62; weight 1.0 was worse than 0.5."""
+    AbsRel 0.248 -> 0.220, R2 without sky 0.44 -> 0.62; weight 1.0 was worse than 0.5 (the sky trap), and
+    with the signed head mixed (short budget, rho 1 AbsRel 0.137 -> 0.128 at seed 0, 0.128 -> 0.139 at seed 7)."""
     min_channels: int = 4
     """Every hidden layer of configuration I keeps at least this many channels at any width (1: the
     paper's ceil(rho * C), which at alpha 64 and rho 1/8 leaves one channel at full resolution;

@@ -49,15 +49,12 @@ def run(seed: int = 7, log=print) -> dict:
              f"{'signed' if q.mde.signed_head else 'unsigned'} head")
     log(f"quick, {shape}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in out["latency_ms_floored"].items()))
 
-    # the depth head at a floored narrow width (quick: 4 channels -> 1 at full resolution), forward and
-    # backward at the training batch: the slimmable layer's weighted sum against oneDNN's convolution
+    # the depth head's readout (quick: 4 channels -> 1 at the floored narrow widths, 8 at rho 1, at full
+    # resolution), forward and backward at the training batch: the slimmable layer's weighted sum against
+    # oneDNN's convolution
     import torch.nn.functional as F
 
     from cadence_bullet.perception.slim import SlimConv2d
-
-    k = q.mde.min_channels
-    head = SlimConv2d(k, 1, 1, slim_out=False)
-    feats = torch.randn(q.mde.batch_size, k, cam.height_px, cam.width_px, requires_grad=True)
 
     def head_ms(fn) -> float:
         times = []
@@ -67,13 +64,17 @@ def run(seed: int = 7, log=print) -> dict:
             times.append((time.perf_counter() - t) * 1000)
         return float(np.median(times[5:]))
 
-    c = head.conv
-    conv_ms = head_ms(lambda: F.conv2d(feats, c.weight, c.bias))
-    sum_ms = head_ms(lambda: head(feats))
-    out["head_ms"] = {"weighted_sum": round(sum_ms, 3), "conv2d": round(conv_ms, 3)}
-    out["head_speedup"] = round(conv_ms / sum_ms, 2)
-    log(f"depth head {k} -> 1 channel, batch {q.mde.batch_size}, forward + backward: weighted sum "
-        f"{sum_ms:.2f} ms, conv2d {conv_ms:.2f} ms ({out['head_speedup']:.2f}x)")
+    out["head_ms"], out["head_speedup"] = {}, {}
+    for k in sorted({q.mde.min_channels, q.mde.alpha // 8}):
+        head = SlimConv2d(k, 1, 1, slim_out=False)
+        feats = torch.randn(q.mde.batch_size, k, cam.height_px, cam.width_px, requires_grad=True)
+        c = head.conv
+        conv_ms = head_ms(lambda: F.conv2d(feats, c.weight, c.bias))  # noqa: B023 (called at once)
+        sum_ms = head_ms(lambda: head(feats))  # noqa: B023
+        out["head_ms"][f"{k}->1"] = {"weighted_sum": round(sum_ms, 3), "conv2d": round(conv_ms, 3)}
+        out["head_speedup"][f"{k}->1"] = round(conv_ms / sum_ms, 2)
+        log(f"depth head readout {k} -> 1 channel, batch {q.mde.batch_size}, forward + backward: weighted sum "
+            f"{sum_ms:.2f} ms, conv2d {conv_ms:.2f} ms ({conv_ms / sum_ms:.2f}x)")
 
     # training throughput: the quick recipe (its batch, loss, gradient term and width sampling), first with
     # glibc's default malloc, then with freed memory retained (what train_mde sets; it cannot be undone in a

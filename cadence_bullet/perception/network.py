@@ -33,7 +33,14 @@ import torch
 from torch import nn
 
 from cadence_bullet.config import DEPTH_ACTIVATIONS
-from cadence_bullet.perception.slim import SlimConv2d, SlimConvTranspose2d, SwitchableBatchNorm2d, active, set_width
+from cadence_bullet.perception.slim import (
+    SlimConv2d,
+    SlimConvTranspose2d,
+    SwitchableBatchNorm2d,
+    active,
+    set_width,
+    weighted_channel_sum,
+)
 
 RGB_MEAN = (0.485, 0.456, 0.406)
 RGB_STD = (0.229, 0.224, 0.225)
@@ -168,11 +175,21 @@ class SlimmableDepthNet(nn.Module):
             x = x + self.image_conv(image)
         x = self.head_bn(x)
         if self.out_negative is not None:
-            z = self.out(torch.relu(x)) + self.out_negative(torch.relu(-x))
+            z = self._signed_readout(x)
         else:
             z = self.out(self.act(x))
         d = torch.sigmoid(z) * self.max_depth
         return d[:, :, :h, :w]
+
+    def _signed_readout(self, x: torch.Tensor) -> torch.Tensor:
+        """out(relu(x)) + out_negative(relu(-x)) of the head's normalised (N, C, H, W) features."""
+        if not self.out.is_readout():
+            return self.out(torch.relu(x)) + self.out_negative(torch.relu(-x))
+        # channel by channel: relu of the whole (N, C, H, W) tensor, then the sums, cost 2-3x as much in training
+        channels = x.unbind(1)
+        (w_pos, b_pos), (w_neg, b_neg) = self.out.active_weights(), self.out_negative.active_weights()
+        return (weighted_channel_sum(tuple(torch.relu(c) for c in channels), w_pos.view(-1), b_pos)
+                + weighted_channel_sum(tuple(torch.relu(-c) for c in channels), w_neg.view(-1), b_neg))
 
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,

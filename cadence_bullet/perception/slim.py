@@ -56,21 +56,50 @@ class SlimConv2d(_Slim):
         super().__init__(slim_in, slim_out, min_channels)
         self.conv = nn.Conv2d(in_ch, out_ch, kernel_size, stride, padding, dilation)
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
+    def active_weights(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The weights (out, in, k, k) and bias (out,) of the active channels at the current width."""
         c = self.conv
         i, o = self._counts(c.in_channels, c.out_channels)
-        w, b = self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
-        if o == 1 and i <= 4 and c.kernel_size == (1, 1) and c.stride == (1, 1) and c.padding == (0, 0):
-            # a weighted sum of few channels (the depth head at narrow widths): oneDNN's 1x1 convolution
-            # to one channel costs 2.6x (4 inputs) to 4.8x (1 input) as much, forward and backward, on
-            # a CPU (at 8 inputs it is faster: python -m cadence_bullet.bench mde). Summed channel by
-            # channel in a fixed order, elementwise: the same floats at any batch size and layout (a
-            # reduction kernel's order follows the strides), so cached predictions match live ones
-            out = x[:, :1] * w[0, 0] + b.view(1, 1, 1, 1)
-            for k in range(1, i):
-                out = out + x[:, k:k + 1] * w[0, k]
-            return out
+        return self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
+
+    def is_readout(self) -> bool:
+        """A 1x1 convolution to one channel of at most READOUT_MAX_INPUTS active inputs: run as
+        :func:`weighted_channel_sum` (the depth head's output)."""
+        c = self.conv
+        i, o = self._counts(c.in_channels, c.out_channels)
+        return (o == 1 and i <= READOUT_MAX_INPUTS and c.kernel_size == (1, 1) and c.stride == (1, 1)
+                and c.padding == (0, 0))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        c = self.conv
+        w, b = self.active_weights()
+        if self.is_readout():
+            return weighted_channel_sum(x.unbind(1), w.view(-1), b)
         return F.conv2d(x, w, b, c.stride, c.padding, c.dilation)
+
+
+READOUT_MAX_INPUTS = 16
+"""A 1x1 convolution to one output channel from at most this many inputs runs as an elementwise
+weighted sum: oneDNN's convolution to one channel costs, forward and backward at quick's training
+batch (16 x C x 80 x 128), 25 ms at C = 4 and 27 ms at C = 8 against 1.7 and 6.0 ms summed
+(``python -m cadence_bullet.bench mde``)."""
+
+
+def weighted_channel_sum(channels: tuple[torch.Tensor, ...], weights: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """bias + sum_k channels[k] * weights[k], summed in that order: (N, 1, H, W) from C (N, H, W) maps.
+
+    Elementwise, so the same floats at any batch size and memory layout (a reduction kernel's order
+    follows the strides): cached predictions match live ones. The channels come from ``unbind``,
+    whose backward writes each gradient into one tensor (a slice's backward zero-fills the whole
+    input for each channel: 1.9x slower at 4 channels, 2.4x at 8).
+
+    Args:
+        channels: C maps, each (N, H, W); weights: (C,); bias: (1,).
+    """
+    out = channels[0] * weights[0] + bias
+    for k in range(1, len(channels)):
+        out = out + channels[k] * weights[k]
+    return out.unsqueeze(1)
 
 
 class SlimConvTranspose2d(_Slim):

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from cadence_bullet.perception.network import SlimmableDepthNet, macs, predict_depth, priced_size
-from cadence_bullet.perception.slim import SlimConv2d, SwitchableBatchNorm2d, active, set_width
+from cadence_bullet.perception.slim import READOUT_MAX_INPUTS, SlimConv2d, SwitchableBatchNorm2d, active, set_width
 
 RHOS = (1.0, 0.5, 0.25, 0.125)
 pytestmark = pytest.mark.numerics  # exact equalities between slimmed and standalone networks
@@ -268,14 +268,28 @@ def test_a_signed_head_moves_a_narrow_width_both_ways_where_an_unsigned_one_is_s
     assert priced_size(64, 1.0, 1, signed_head=True) > 64  # priced for its work under the paper's rule too
 
 
+def test_the_signed_readout_is_two_convolutions_of_relu_x_and_relu_minus_x():
+    torch.manual_seed(0)
+    net = SlimmableDepthNet(64, RHOS, min_channels=4, activation="relu", signed_head=True)
+    x = torch.randn(2, 8, 9, 11)
+    for rho in RHOS:  # 8 head channels at rho 1, 4 at the floored narrow widths
+        net.set_width(rho)
+        i = active(8, rho, 4)
+        f = torch.nn.functional
+        want = (f.conv2d(torch.relu(x[:, :i]), net.out.conv.weight[:, :i], net.out.conv.bias)
+                + f.conv2d(torch.relu(-x[:, :i]), net.out_negative.conv.weight[:, :i], net.out_negative.conv.bias))
+        torch.testing.assert_close(net._signed_readout(x[:, :i]), want, rtol=1e-5, atol=1e-5)  # float32 order
+
+
 def test_one_channel_head_matches_a_convolution():
     torch.manual_seed(0)
-    conv = SlimConv2d(8, 1, 1, slim_out=False)
-    x = torch.randn(2, 8, 9, 11)
+    conv = SlimConv2d(32, 1, 1, slim_out=False)
+    x = torch.randn(2, 32, 9, 11)
     one = x[1:2].contiguous(memory_format=torch.channels_last)  # one image, in another layout
-    for rho in (0.5, 0.25):  # 4 and 2 channels: the weighted sum (8 run as a convolution)
+    for rho in (0.5, 0.25, 0.125):  # 16, 8 and 4 channels: the weighted sum
         conv.rho = rho
-        i = active(8, rho)
+        i = active(32, rho)
+        assert conv.is_readout() and i <= READOUT_MAX_INPUTS
         want = torch.nn.functional.conv2d(x[:, :i], conv.conv.weight[:, :i], conv.conv.bias)
         # float32 sums in another order: a few ulps of values of order 1
         torch.testing.assert_close(conv(x[:, :i]), want, rtol=1e-5, atol=1e-5)
@@ -283,3 +297,16 @@ def test_one_channel_head_matches_a_convolution():
         # batches, the live backend one image at a time, and their observations must agree to the
         # centimetre (a reduction over 8 channels failed this; tests/nav/test_env.py checks the whole network)
         assert torch.equal(conv(one[:, :i]), conv(x[:, :i])[1:2])
+    # its gradients are the convolution's
+    conv.rho = 0.25
+    xg = x[:, :8].clone().requires_grad_()
+    conv(xg).square().sum().backward()
+    grads = [t.grad.clone() for t in (xg, conv.conv.weight, conv.conv.bias)]
+    for t in (xg, conv.conv.weight, conv.conv.bias):
+        t.grad = None
+    torch.nn.functional.conv2d(xg, conv.conv.weight[:, :8], conv.conv.bias).square().sum().backward()
+    for got, t in zip(grads, (xg, conv.conv.weight, conv.conv.bias), strict=True):
+        torch.testing.assert_close(got, t.grad, rtol=1e-4, atol=1e-5)  # float32 sums in another order
+    conv.rho = 1.0  # 32 inputs: more than READOUT_MAX_INPUTS, a convolution
+    assert not conv.is_readout()
+    torch.testing.assert_close(conv(x), torch.nn.functional.conv2d(x, conv.conv.weight, conv.conv.bias))
