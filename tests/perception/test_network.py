@@ -283,12 +283,12 @@ def test_the_signed_readout_is_two_convolutions_of_relu_x_and_relu_minus_x():
 
 def test_one_channel_head_matches_a_convolution():
     torch.manual_seed(0)
-    conv = SlimConv2d(32, 1, 1, slim_out=False)
-    x = torch.randn(2, 32, 9, 11)
+    conv = SlimConv2d(16, 1, 1, slim_out=False)
+    x = torch.randn(2, 16, 9, 11)
     one = x[1:2].contiguous(memory_format=torch.channels_last)  # one image, in another layout
-    for rho in (0.5, 0.25, 0.125):  # 16, 8 and 4 channels: the weighted sum
+    for rho in (0.5, 0.25, 0.125):  # 8, 4 and 2 channels: the weighted sum
         conv.rho = rho
-        i = active(32, rho)
+        i = active(16, rho)
         assert conv.is_readout() and i <= READOUT_MAX_INPUTS
         want = torch.nn.functional.conv2d(x[:, :i], conv.conv.weight[:, :i], conv.conv.bias)
         # float32 sums in another order: a few ulps of values of order 1
@@ -298,7 +298,7 @@ def test_one_channel_head_matches_a_convolution():
         # centimetre (a reduction over 8 channels failed this; tests/nav/test_env.py checks the whole network)
         assert torch.equal(conv(one[:, :i]), conv(x[:, :i])[1:2])
     # its gradients are the convolution's
-    conv.rho = 0.25
+    conv.rho = 0.5
     xg = x[:, :8].clone().requires_grad_()
     conv(xg).square().sum().backward()
     grads = [t.grad.clone() for t in (xg, conv.conv.weight, conv.conv.bias)]
@@ -307,6 +307,6 @@ def test_one_channel_head_matches_a_convolution():
     torch.nn.functional.conv2d(xg, conv.conv.weight[:, :8], conv.conv.bias).square().sum().backward()
     for got, t in zip(grads, (xg, conv.conv.weight, conv.conv.bias), strict=True):
         torch.testing.assert_close(got, t.grad, rtol=1e-4, atol=1e-5)  # float32 sums in another order
-    conv.rho = 1.0  # 32 inputs: more than READOUT_MAX_INPUTS, a convolution
+    conv.rho = 1.0  # 16 inputs: more than READOUT_MAX_INPUTS, a convolution
     assert not conv.is_readout()
     torch.testing.assert_close(conv(x), torch.nn.functional.conv2d(x, conv.conv.weight, conv.conv.bias))
