@@ -337,7 +337,9 @@ class MDEConfig:
     1/8 0.807 -> 0.838; at seed 0 the narrow widths keep the sky (rho 1/8 0.151 -> 0.132). Adds one
     multiply-accumulate per pixel and active head channel, and 1.04-1.17x a training step."""
     distill: bool = False
-    """In-place distillation: narrower widths also learn from the full width's prediction."""
+    """In-place distillation: narrower widths also learn from the full width's prediction. Quick with the
+    signed head, short budget (3 epochs of 3,000 images), AbsRel at rho 1 / 1/8, seeds 0 / 7: 0.137 / 0.183
+    and 0.128 / 0.184 without, 0.142 / 0.185 and 0.142 / 0.188 with (off)."""
     width_sampling: str = "all"
     """Which widths each optimizer step trains: ``all`` of ``rhos``, or ``sandwich`` (the largest, the
     smallest and one other drawn at random: the sandwich rule of universally slimmable networks)."""
