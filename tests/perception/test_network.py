@@ -270,15 +270,19 @@ def test_a_signed_head_moves_a_narrow_width_both_ways_where_an_unsigned_one_is_s
 
 def test_the_signed_readout_is_two_convolutions_of_relu_x_and_relu_minus_x():
     torch.manual_seed(0)
-    net = SlimmableDepthNet(64, RHOS, min_channels=4, activation="relu", signed_head=True)
-    x = torch.randn(2, 8, 9, 11)
-    for rho in RHOS:  # 8 head channels at rho 1, 4 at the floored narrow widths
-        net.set_width(rho)
-        i = active(8, rho, 4)
-        f = torch.nn.functional
-        want = (f.conv2d(torch.relu(x[:, :i]), net.out.conv.weight[:, :i], net.out.conv.bias)
-                + f.conv2d(torch.relu(-x[:, :i]), net.out_negative.conv.weight[:, :i], net.out_negative.conv.bias))
-        torch.testing.assert_close(net._signed_readout(x[:, :i]), want, rtol=1e-5, atol=1e-5)  # float32 order
+    f = torch.nn.functional
+    # alpha 64: 8 head channels at rho 1, 4 at the floored narrow widths (summed channel by channel);
+    # alpha 128: 16 at rho 1, more than READOUT_MAX_INPUTS (its two convolutions)
+    for alpha in (64, 128):
+        net = SlimmableDepthNet(alpha, RHOS, min_channels=4, activation="relu", signed_head=True)
+        x = torch.randn(2, alpha // 8, 9, 11)
+        for rho in RHOS:
+            net.set_width(rho)
+            i = active(alpha // 8, rho, 4)
+            assert net.out.is_readout() == (i <= READOUT_MAX_INPUTS)
+            want = (f.conv2d(torch.relu(x[:, :i]), net.out.conv.weight[:, :i], net.out.conv.bias)
+                    + f.conv2d(torch.relu(-x[:, :i]), net.out_negative.conv.weight[:, :i], net.out_negative.conv.bias))
+            torch.testing.assert_close(net._signed_readout(x[:, :i]), want, rtol=1e-5, atol=1e-5)  # float32 order
 
 
 def test_one_channel_head_matches_a_convolution():
