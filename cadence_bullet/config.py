@@ -343,6 +343,15 @@ class MDEConfig:
     width_sampling: str = "all"
     """Which widths each optimizer step trains: ``all`` of ``rhos``, or ``sandwich`` (the largest, the
     smallest and one other drawn at random: the sandwich rule of universally slimmable networks)."""
+    full_width_share: float = 0.0
+    """Share of ``epochs`` that train the widest width alone before every width trains (the
+    progressive shrinking of once-for-all networks: the narrow widths then start from a trained
+    network; 0: every width from the start). Rounded down, and at least one epoch is left for every
+    width (:meth:`full_width_epochs`). A widest-only epoch costs 0.35-0.45x an all-widths one. Quick, full
+    budget (README, "Progressive shrinking"): 6 of 14 epochs (share 0.45, the minutes of 10 all-widths
+    epochs) move test AbsRel at rho 1 / 1/8 from 0.0798 / 0.126 to 0.075 / 0.137 at seed 7 and from 0.085
+    / 0.132 to 0.078 / 0.137 at seed 0, but the unseen world's rho 1 stays at 0.084; 3 of 12 (0.25) at
+    seed 7: 0.078 / 0.128. Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
@@ -366,6 +375,7 @@ class MDEConfig:
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
         _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
         _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
+        _check(0 <= self.full_width_share < 1, f"mde.full_width_share must be in [0, 1), got {self.full_width_share}")
         _check(self.encoder_residuals >= 0, f"mde.encoder_residuals must be >= 0, got {self.encoder_residuals}")
         counts = (self.max_train_images, self.bn_calibration_images, self.val_images)
         _check(self.lr > 0 and self.weight_decay >= 0 and min(counts) >= 0,
@@ -377,6 +387,10 @@ class MDEConfig:
                f"mde.memory_format must be one of {', '.join(MEMORY_FORMATS)}, got {self.memory_format!r}")
         _check(self.width_sampling in WIDTH_SAMPLING,
                f"mde.width_sampling must be one of {', '.join(WIDTH_SAMPLING)}, got {self.width_sampling!r}")
+
+    def full_width_epochs(self) -> int:
+        """How many of the first epochs train the widest width alone (``full_width_share``)."""
+        return min(math.floor(self.full_width_share * self.epochs + 1e-9), self.epochs - 1)
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,9 @@
 """Train the slimmable depth network: every optimizer step sums the depth loss (and optionally a
 gradient-matching term) over all widths or the sandwich rule's three, largest first (optionally with
-in-place distillation from the full width), AdamW with weight decay, cosine learning rate, optional
-flips and colour jitter, every width's batch-norm statistics recomputed before each validation,
-early stopping, the best checkpoint as safetensors plus a JSON config, TensorBoard logs, resumable
-after a kill.
+in-place distillation from the full width, optionally the widest width alone in the first epochs),
+AdamW with weight decay, cosine learning rate, optional flips and colour jitter, every width's
+batch-norm statistics recomputed before each validation, early stopping, the best checkpoint as
+safetensors plus a JSON config, TensorBoard logs, resumable after a kill.
 
 Output folder::
 
@@ -243,7 +243,8 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
         old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
-        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, **old.get("train", {})}  # nor the val subset
+        # nor the val subset, nor the widest-only epochs
+        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, **old.get("train", {})}
         if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
@@ -273,6 +274,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
     writer = SummaryWriter(str(out / "tb"))
     gen = torch.Generator()
     calibration = _calibration_batches(train_ds, cfg, seed) if cfg.bn_calibration_images else []
+    widest_only_epochs = cfg.full_width_epochs()
     while state["epoch"] < cfg.epochs and state["bad_epochs"] < cfg.patience:
         epoch = state["epoch"]
         started = time.perf_counter()
@@ -284,7 +286,7 @@ def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 
                           leave=False):
             rgb, depth = augment(batch["rgb"], batch["depth"], gen) if cfg.augment else (batch["rgb"], batch["depth"])
             rgb = rgb.contiguous(memory_format=layout)
-            widths = step_widths(net.rhos, cfg.width_sampling, gen)
+            widths = (net.rhos[0],) if epoch < widest_only_epochs else step_widths(net.rhos, cfg.width_sampling, gen)
             for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight).items():
                 sums[r] += v
                 counts[r] += 1

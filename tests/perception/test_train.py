@@ -126,6 +126,23 @@ def test_augmentation_runs_only_where_switched_on(tiny_ds, tmp_path, monkeypatch
     assert len(calls) == (1 if on else 0)  # 8 images, batch 8: one step
 
 
+def test_the_first_full_width_epochs_train_the_widest_width_alone(tiny_ds, tmp_path, monkeypatch):
+    import cadence_bullet.perception.train as train
+
+    trained = []
+    real = train.train_step
+    monkeypatch.setattr(train, "train_step", lambda net, opt, rgb, depth, distill, loss, rhos, gw:
+                        trained.append(tuple(rhos)) or real(net, opt, rgb, depth, distill, loss, rhos, gw))
+    cfg = dataclasses.replace(get_preset("tiny").mde, epochs=3, full_width_share=0.7, max_train_images=8,
+                              bn_calibration_images=0, val_images=2)
+    train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
+    widths = tuple(sorted(cfg.rhos, reverse=True))
+    assert trained == [widths[:1], widths[:1], widths]  # 0.7 x 3 epochs: 2; 8 images, batch 8: one step an epoch
+    assert [dataclasses.replace(cfg, epochs=e).full_width_epochs() for e in (1, 2, 10, 14)] == [0, 1, 7, 9]
+    with pytest.raises(ConfigError, match="mde.full_width_share"):
+        apply_overrides(cfg, {"full_width_share": 1.0})
+
+
 def test_training_layout_follows_the_switch_and_the_cpu():
     from cadence_bullet.perception.train import memory_format
 
@@ -269,7 +286,7 @@ def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_pape
     for part in ("network", "train"):  # as written before the floor, the activation, the skip, the residuals, the head
         for key in ("min_channels", "activation", "image_skip", "encoder_residuals", "signed_head"):
             del old[part][key]
-    del old["train"]["val_images"]
+    del old["train"]["val_images"], old["train"]["full_width_share"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
     assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals, spec.signed_head) == \
