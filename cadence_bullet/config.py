@@ -349,9 +349,9 @@ class MDEConfig:
     network; 0: every width from the start). Rounded down, and at least one epoch is left for every
     width (:meth:`full_width_epochs`). A widest-only epoch costs 0.35-0.45x an all-widths one. Quick, full
     budget (README, "Progressive shrinking"): 6 of 14 epochs (share 0.45, the minutes of 10 all-widths
-    epochs) move test AbsRel at rho 1 / 1/8 from 0.0798 / 0.126 to 0.075 / 0.137 at seed 7 and from 0.085
-    / 0.132 to 0.078 / 0.137 at seed 0, but the unseen world's rho 1 stays at 0.084; 3 of 12 (0.25) at
-    seed 7: 0.078 / 0.128. Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
+    epochs) move test AbsRel at rho 1 / 1/8 from 0.084 / 0.129 to 0.076 / 0.138 (means of seeds 7, 0,
+    1), but the unseen world's rho 1 stays at 0.084 (seed 7); 3 of 12 (0.25) at seed 7: 0.078 / 0.128.
+    Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
