@@ -469,7 +469,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     tr = msub.add_parser("train", help="train the slimmable depth network on a collected data set")
     _add_config_args(tr)
-    tr.add_argument("--dataset", type=Path, required=True)
+    tr.add_argument("--dataset", type=Path, nargs="+", required=True,
+                    help="a data set, or several (images of several worlds: their splits joined; the first is "
+                         "the one `mde eval` tests on by default)")
     tr.add_argument("--out", type=Path, required=True, help="model folder")
     tr.add_argument("--alpha", type=_count, default=None)
     tr.add_argument("--rhos", type=_floats, default=None, help="widths, e.g. 1,0.5,0.25,0.125 or 1,1/32,1/64")

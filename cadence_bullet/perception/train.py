@@ -213,31 +213,61 @@ def _save_checkpoint(path: Path, net, opt, sched, state: dict) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def train_mde(dataset: str | Path, out: str | Path, cfg: MDEConfig, seed: int = 0, progress: bool = True,
-              log=print) -> dict:
-    """Train (or resume training) into ``out``; returns the best validation metrics and epochs run."""
+def world_splits(datasets: str | Path | list[str | Path] | tuple[str | Path, ...], split: str):
+    """One split of one data set, or of several (images of several worlds) joined in the order given.
+
+    Every data set must hold samples of the split and share the first one's image size, depth
+    encoding and field of view; otherwise DatasetError names the one that does not.
+
+    Returns:
+        (a torch Dataset of all their samples, the RGBDDataset of each data set in order).
+    """
+    from cadence_bullet.data.dataset import RGBDDataset
+
+    folders = [Path(d) for d in ([datasets] if isinstance(datasets, (str, Path)) else datasets)]
+    if not folders:
+        raise DatasetError("no data set given")
+    parts = [RGBDDataset(d, split) for d in folders]
+
+    def camera(manifest: dict) -> dict:  # what the network sees of a data set's camera
+        return {"image": manifest.get("image"), "depth": manifest.get("depth"),
+                "hfov_deg": manifest.get("camera", {}).get("hfov_deg")}
+
+    for d, part in zip(folders, parts, strict=True):
+        if len(part) == 0:
+            raise DatasetError(f"{d}: its {split} split holds no samples")
+        if camera(part.manifest) != camera(parts[0].manifest):
+            raise DatasetError(f"{d}: its camera {camera(part.manifest)} differs from {folders[0]}'s "
+                               f"{camera(parts[0].manifest)}; train on data sets of one camera")
+    return (parts[0] if len(parts) == 1 else torch.utils.data.ConcatDataset(parts)), parts
+
+
+def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEConfig, seed: int = 0,
+              progress: bool = True, log=print) -> dict:
+    """Train (or resume training) into ``out`` on one data set or on several (their train splits
+    joined, validation on their val splits joined; the first is the model's own, whose test split
+    ``cadence mde eval`` scores by default); returns the best validation metrics and epochs run."""
     from safetensors.torch import save_file
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
-    from cadence_bullet.data.dataset import RGBDDataset
-
     retain_freed_memory()  # 1.2-1.4x faster steps (cadence_bullet.malloc)
-    dataset, out = Path(dataset), Path(out)
-    train_ds, val_ds = RGBDDataset(dataset, "train"), RGBDDataset(dataset, "val")
-    if len(train_ds) == 0 or len(val_ds) == 0:
-        raise DatasetError(f"{dataset}: the train and val splits must both hold samples")
+    out = Path(out)
+    train_ds, parts = world_splits(dataset, "train")
+    folders = [p.folder for p in parts]
+    val_ds, _ = world_splits(folders, "val")
     val_set = val_ds  # every epoch the same images: a fixed draw of cfg.val_images of them
     if cfg.val_images and cfg.val_images < len(val_ds):
         pick = torch.randperm(len(val_ds), generator=torch.Generator().manual_seed(seed + 104729))[:cfg.val_images]
         val_set = torch.utils.data.Subset(val_ds, sorted(pick.tolist()))
-    h, w = train_ds.manifest["image"]["height_px"], train_ds.manifest["image"]["width_px"]
+    h, w = parts[0].manifest["image"]["height_px"], parts[0].manifest["image"]["width_px"]
     # the folder records the activation ``auto`` chose
     cfg = dataclasses.replace(cfg, activation=resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos),
                                                                  cfg.min_channels))
     config = {"network": SlimmableDepthNet.from_config(cfg).config(),
               "image": {"height_px": h, "width_px": w}, "train": dataclasses.asdict(cfg), "seed": seed,
-              "dataset": {"dir": str(Path(dataset).resolve()), "n_train": len(train_ds), "n_val": len(val_ds)}}
+              "dataset": {"dir": str(folders[0].resolve()), "n_train": len(train_ds), "n_val": len(val_ds),
+                          **({"dirs": [str(d.resolve()) for d in folders]} if len(folders) > 1 else {})}}
     out.mkdir(parents=True, exist_ok=True)
     cfg_path = out / "config.json"
     if cfg_path.is_file():

@@ -11,7 +11,7 @@ from safetensors.torch import load_file
 from cadence_bullet.cli import main
 from cadence_bullet.config import apply_overrides, get_preset
 from cadence_bullet.data.collect import collect_rgbd
-from cadence_bullet.errors import ConfigError
+from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
 from cadence_bullet.perception.train import load_model, make_optimizer, model_spec, train_mde, train_step
@@ -141,6 +141,44 @@ def test_the_first_full_width_epochs_train_the_widest_width_alone(tiny_ds, tmp_p
     assert [dataclasses.replace(cfg, epochs=e).full_width_epochs() for e in (1, 2, 10, 14)] == [0, 1, 7, 9]
     with pytest.raises(ConfigError, match="mde.full_width_share"):
         apply_overrides(cfg, {"full_width_share": 1.0})
+
+
+def test_training_on_several_worlds_joins_their_splits(tiny_ds, tmp_path, monkeypatch):
+    import cadence_bullet.perception.train as train
+    from cadence_bullet.data.dataset import RGBDDataset
+
+    tiny = get_preset("tiny")
+    generate_world(tiny.world, 8, "tiny", tmp_path / "tiny-8")
+    other = tmp_path / "tiny-8-ds"
+    collect_rgbd(tmp_path / "tiny-8", other, apply_overrides(tiny, {"collect": {"n_samples": 24, "shard_size": 8}}),
+                 seed=8, progress=False)
+    n = {d: {s: len(RGBDDataset(d, s)) for s in ("train", "val")} for d in (tiny_ds, other)}
+    seen = []
+    real = train.train_step
+    monkeypatch.setattr(train, "train_step",
+                        lambda net, opt, rgb, *a: seen.append(rgb.clone()) or real(net, opt, rgb, *a))
+    cfg = dataclasses.replace(tiny.mde, epochs=1, max_train_images=0, bn_calibration_images=0, batch_size=64)
+    assert main(["mde", "train", "--preset", "tiny", "--dataset", str(tiny_ds), str(other), "--out",
+                 str(tmp_path / "m"), "--epochs", "1", "--quiet"]) == 0
+    c = json.loads((tmp_path / "m" / "config.json").read_text())["dataset"]
+    assert c["dirs"] == [str(tiny_ds.resolve()), str(other.resolve())] and c["dir"] == str(tiny_ds.resolve())
+    assert c["n_train"] == n[tiny_ds]["train"] + n[other]["train"] and c["n_val"] == n[tiny_ds]["val"] + n[other]["val"]
+    # every training image of both worlds was trained on, each once an epoch
+    seen.clear()
+    train_mde([tiny_ds, other], tmp_path / "once", cfg, seed=0, progress=False, log=lambda *a: None)
+    got = sorted(bytes(x.numpy()) for batch in seen for x in batch)
+    want = sorted(bytes(RGBDDataset(d, "train")[i]["rgb"].numpy()) for d in (tiny_ds, other)
+                  for i in range(n[d]["train"]))
+    assert got == want
+    # a data set of another camera is refused with its name
+    wide = tmp_path / "wide"
+    collect_rgbd(tmp_path / "tiny-8", wide, apply_overrides(tiny, {"collect": {"n_samples": 8, "shard_size": 8},
+                                                                   "camera": {"width_px": 72}}),
+                 seed=8, progress=False)
+    with pytest.raises(DatasetError, match=f"{wide}: its camera"):
+        train_mde([tiny_ds, wide], tmp_path / "refused", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert main(["mde", "train", "--preset", "tiny", "--dataset", str(tiny_ds), str(wide), "--out",
+                 str(tmp_path / "refused"), "--quiet"]) != 0
 
 
 def test_training_layout_follows_the_switch_and_the_cpu():
