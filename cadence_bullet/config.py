@@ -339,7 +339,9 @@ class MDEConfig:
     distill: bool = False
     """In-place distillation: narrower widths also learn from the full width's prediction. Quick with the
     signed head, short budget (3 epochs of 3,000 images), AbsRel at rho 1 / 1/8, seeds 0 / 7: 0.137 / 0.183
-    and 0.128 / 0.184 without, 0.142 / 0.185 and 0.142 / 0.188 with (off)."""
+    and 0.128 / 0.184 without, 0.142 / 0.185 and 0.142 / 0.188 with (off). After 6 widest-only epochs of 14
+    (``full_width_share`` 0.45, seed 7, full budget) it wins back part of the narrow widths, rho 1 / 1/4 /
+    1/8 0.075 / 0.122 / 0.137 -> 0.076 / 0.120 / 0.130, still behind the recipe's 0.080 / 0.114 / 0.126."""
     width_sampling: str = "all"
     """Which widths each optimizer step trains: ``all`` of ``rhos``, or ``sandwich`` (the largest, the
     smallest and one other drawn at random: the sandwich rule of universally slimmable networks)."""
