@@ -293,6 +293,14 @@ class MDEConfig:
     multiply-accumulates (perception.network.priced_size: quick's rho 1/4 and 1/8 at sizes 24.9 and
     23.4). Short budget, rho 1/8 AbsRel 0.321 / 0.251 / 0.224 / 0.180 with floor 1 / 2 / 4 / 8
     (priced sizes 8 / 12.6 / 23.4 / 45.6), rho 1 0.176 / 0.177 / 0.184 / 0.173."""
+    deep_min_channels: int = 8
+    """A second channel floor for the hidden layers at 1/4, 1/8 and 1/16 resolution (0: ``min_channels``
+    there too, the paper preset's and configuration II's; perception.network.DEEP_FLOOR_WHY): the narrow
+    widths' capacity where a channel is cheap. Quick, full budget, AbsRel at rho 1 / 1/2 / 1/4 / 1/8 (10,000
+    test images), seeds 7 / 0: 0.0798 / 0.097 / 0.114 / 0.126 and 0.085 / 0.105 / 0.120 / 0.132 without,
+    0.083 / 0.099 / 0.107 / 0.111 and 0.084 / 0.101 / 0.106 / 0.109 with 8; delta < 1.25 at rho 1/8 0.836
+    and 0.826 -> 0.863 and 0.855. Priced sizes of rho 1/4 and 1/8 29.8 / 28.0 -> 32.1 / 31.1; no
+    measurable training time."""
     activation: str = "auto"
     """Activation after every hidden layer's batch norm: ``selu`` (DGNLNet's, the paper preset's),
     ``relu``, or ``auto`` (quick, tiny): ReLU where every hidden layer keeps at least 4 channels at
@@ -377,6 +385,7 @@ class MDEConfig:
         _check(self.epochs >= 1 and self.batch_size >= 1 and self.patience >= 1, "mde epochs, batch, patience >= 1")
         _check(self.grad_weight >= 0, f"mde.grad_weight must be >= 0, got {self.grad_weight}")
         _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
+        _check(self.deep_min_channels >= 0, f"mde.deep_min_channels must be >= 0, got {self.deep_min_channels}")
         _check(0 <= self.full_width_share < 1, f"mde.full_width_share must be in [0, 1), got {self.full_width_share}")
         _check(self.encoder_residuals >= 0, f"mde.encoder_residuals must be >= 0, got {self.encoder_residuals}")
         counts = (self.max_train_images, self.bn_calibration_images, self.val_images)
@@ -755,8 +764,8 @@ PRESETS: dict[str, Preset] = {
         drone=DroneConfig(move_magnitudes_m=(1.0, 2.0, 4.0, 8.0, 16.0, 32.0), collision_threshold_m=1.0,
                           body_half_width_m=1.0),
         mde=MDEConfig(alpha=256, epochs=60, batch_size=32, patience=8, loss="l1", lr=2e-3, bn_calibration_images=0,
-                      min_channels=1, grad_weight=0.0, augment=True, activation="selu", image_skip=False,
-                      encoder_residuals=0, signed_head=False, val_images=0),
+                      min_channels=1, deep_min_channels=0, grad_weight=0.0, augment=True, activation="selu",
+                      image_skip=False, encoder_residuals=0, signed_head=False, val_images=0),
         nav=NavConfig(policy_height_px=144, policy_width_px=256, distance_scale_per_m=1.0, energy_scale_per_mj=1.0,
                       egocentric_bearing=False, range_in_vec=False, last_move_in_vec=False),
         dqn=DQNConfig(total_timesteps=50_000_000, learning_rate=5e-4, gamma=0.99, checkpoint_steps=500000,

@@ -44,7 +44,8 @@ def run(seed: int = 7, log=print) -> dict:
     res = benchmark([(floored, r) for r in q.mde.rhos], images, warmup=5, repeats=5, seed=seed)
     out["latency_ms_floored"] = {f"alpha={q.mde.alpha},rho={r:g}": round(float(np.median(m.latencies_ms)), 3)
                                  for r, m in zip(q.mde.rhos, res, strict=True)}
-    shape = (f"channel floor {q.mde.min_channels}, image skip {'on' if q.mde.image_skip else 'off'}, "
+    shape = (f"channel floor {q.mde.min_channels} ({q.mde.deep_min_channels or q.mde.min_channels} at 1/4 resolution "
+             f"and below), image skip {'on' if q.mde.image_skip else 'off'}, "
              f"{q.mde.encoder_residuals} encoder residual block(s) a stage, "
              f"{'signed' if q.mde.signed_head else 'unsigned'} head")
     log(f"quick, {shape}: " + ", ".join(f"{k} {v:.2f} ms" for k, v in out["latency_ms_floored"].items()))

@@ -35,11 +35,11 @@ def static_sizes(alpha: int) -> tuple[int, ...]:
 
 def configuration_ii(base: MDEConfig, rhos_ii: tuple[float, ...]) -> MDEConfig:
     """Configuration II of ``base``: the widths ``rhos_ii`` with the paper's channel rule and DGNLNet's
-    head and encoder, no image skip, no residual blocks (its point is the sizes 2 and 1, priced as
-    such: a channel floor would make them one network, the skip's full-resolution convolution would
-    double their work; ``mde.activation: auto`` gives their one- and two-channel layers SELU)."""
-    return dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1, image_skip=False, encoder_residuals=0,
-                               signed_head=False)
+    head and encoder, no image skip, no residual blocks, no deep floor (its point is the sizes 2 and 1,
+    priced as such: a channel floor would make them one network, the skip's full-resolution convolution
+    would double their work; ``mde.activation: auto`` gives their one- and two-channel layers SELU)."""
+    return dataclasses.replace(base, rhos=tuple(rhos_ii), min_channels=1, deep_min_channels=0, image_skip=False,
+                               encoder_residuals=0, signed_head=False)
 
 
 def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,

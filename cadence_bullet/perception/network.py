@@ -21,7 +21,9 @@ A static network is the same class with rhos = (1,). Width 0 never runs the netw
 alpha 64 and rho 1/8 the paper's rule leaves one channel at full resolution. Such a width does
 more work than a static network of size alpha * rho, and so does the image skip at any width;
 :func:`priced_size` gives the size of DGNLNet's static network of equal multiply-accumulates, the size
-an energy profile prices it at.
+an energy profile prices it at. ``deep_min_channels`` (not the paper's) is a second, higher floor for
+the hidden layers at 1/4 resolution and below (DEEP_LEVEL), where a channel costs 1/16 to 1/256 of one
+at full resolution: capacity for the narrow widths where it is cheap (DEEP_FLOOR_WHY).
 """
 
 from __future__ import annotations
@@ -58,6 +60,17 @@ per-width output offset, which stopped at 200 m): the full width had put the sky
 7, outside the first four the narrow widths keep, whose output weights were all negative and which were
 below zero, so dead after the ReLU, on 98 % of the sky pixels: no gradient reached them. Signed, seed 0
 escapes in the short budget and at the full budget never loses the sky (README, "A trap")."""
+DEEP_LEVEL = 2
+"""The first resolution level (0: full, k: 1/2^k) that ``deep_min_channels`` floors: 1/4, 1/8 and
+1/16 resolution, quick's padded 20 x 32, 10 x 16 and 5 x 8 maps."""
+DEEP_FLOOR_WHY = """Where a narrow width loses its accuracy (the quick model of floor 4 alone, 10,000 test images,
+AbsRel at rho 1/2 / 1/4 / 1/8): all three keep 4 channels at full and 1/2 resolution and differ only
+at 1/4, 1/8 and 1/16 (8, 16, 32 / 4, 8, 16 / 4, 4, 8 channels): 0.097 / 0.114 / 0.126. Those layers
+are 15 % of rho 1/8's multiply-accumulates and little of a training step's time, which the layers at
+full and 1/2 resolution dominate: a floor of 8 there (rho 1/4 and 1/8 at 8, 8, 16 and 8, 8, 8) adds
+0.8-1.0 M multiply-accumulates (4.47 -> 5.43 M at rho 1/8, priced size 28.0 -> 31.1) and no measurable
+time to a training step (203.5 against 202.0 ms, median of 8 interleaved rounds). Three seeds at the
+full budget: rho 1/8 AbsRel 0.129 -> 0.113, delta 0.832 -> 0.857; rho 1 0.084 either way (README)."""
 RELU_MIN_CHANNELS = 4
 """``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
 narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""
@@ -79,6 +92,8 @@ class SlimmableDepthNet(nn.Module):
         max_depth: depth of the sigmoid's upper end, metres.
         min_channels: every hidden layer keeps at least this many channels at any width (1: the
             paper's ceil(rho * C)).
+        deep_min_channels: the hidden layers at 1/4 resolution and below (DEEP_LEVEL) keep at least
+            this many (0: ``min_channels`` there too).
         activation: after every hidden layer's norm, one of ACTIVATIONS (``selu``: DGNLNet's).
         image_skip: the head also convolves the normalised image (at full resolution).
         encoder_residuals: residual 3x3 blocks after each encoder stage of RESIDUAL_STAGES (0: DGNLNet's).
@@ -90,7 +105,7 @@ class SlimmableDepthNet(nn.Module):
 
     def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
                  min_channels: int = 1, activation: str = "selu", image_skip: bool = False,
-                 encoder_residuals: int = 0, signed_head: bool = False):
+                 encoder_residuals: int = 0, signed_head: bool = False, deep_min_channels: int = 0):
         super().__init__()
         if alpha < 8 or alpha % 8:
             raise ValueError(f"alpha {alpha} must be a multiple of 8")
@@ -99,32 +114,37 @@ class SlimmableDepthNet(nn.Module):
             raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
         if int(min_channels) < 1:
             raise ValueError(f"min_channels {min_channels} must be >= 1")
+        if int(deep_min_channels) < 0:
+            raise ValueError(f"deep_min_channels {deep_min_channels} must be >= 0")
         if int(encoder_residuals) < 0:
             raise ValueError(f"encoder_residuals {encoder_residuals} must be >= 0")
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation {activation!r} is not one of {', '.join(ACTIVATIONS)}")
         self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
         self.min_channels = m = int(min_channels)
+        self.deep_min_channels = int(deep_min_channels)
+        f = lambda level: level_floor(level, m, self.deep_min_channels)  # noqa: E731 (level k: 1/2^k resolution)
         a = self.alpha
-        bn = lambda c: SwitchableBatchNorm2d(c, rhos, m)  # noqa: E731
-        enc = [3, a // 8, a // 4, a // 2, a]
-        self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0, min_channels=m)
-                                  for i in range(4)])
-        self.enc_bn = nn.ModuleList([bn(c) for c in enc[1:]])
+        bn = lambda c, level: SwitchableBatchNorm2d(c, rhos, f(level))  # noqa: E731
+        enc = [3, a // 8, a // 4, a // 2, a]  # enc[i] at level i
+        self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0, min_channels=f(i + 1),
+                                             min_in_channels=f(i)) for i in range(4)])
+        self.enc_bn = nn.ModuleList([bn(c, i + 1) for i, c in enumerate(enc[1:])])
         self.encoder_residuals = k = int(encoder_residuals)
         # res[i]: the blocks after encoder stage i (empty outside RESIDUAL_STAGES)
-        self.res = nn.ModuleList([nn.ModuleList([SlimConv2d(c, c, 3, 1, 1, min_channels=m)
+        self.res = nn.ModuleList([nn.ModuleList([SlimConv2d(c, c, 3, 1, 1, min_channels=f(i + 1))
                                                  for _ in range(k if i in RESIDUAL_STAGES else 0)])
                                   for i, c in enumerate(enc[1:])])
-        self.res_bn = nn.ModuleList([nn.ModuleList([bn(c) for _ in range(k if i in RESIDUAL_STAGES else 0)])
+        self.res_bn = nn.ModuleList([nn.ModuleList([bn(c, i + 1) for _ in range(k if i in RESIDUAL_STAGES else 0)])
                                      for i, c in enumerate(enc[1:])])
-        self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d, min_channels=m) for d in (2, 4, 2)])
-        self.mid_bn = nn.ModuleList([bn(a) for _ in range(3)])
-        dec = [a, a // 2, a // 4, a // 8, a // 8]
-        self.dec = nn.ModuleList([SlimConvTranspose2d(dec[i], dec[i + 1], 4, 2, 1, min_channels=m) for i in range(4)])
-        self.dec_bn = nn.ModuleList([bn(c) for c in dec[1:]])
+        self.mid = nn.ModuleList([SlimConv2d(a, a, 3, 1, d, dilation=d, min_channels=f(4)) for d in (2, 4, 2)])
+        self.mid_bn = nn.ModuleList([bn(a, 4) for _ in range(3)])
+        dec = [a, a // 2, a // 4, a // 8, a // 8]  # dec[i] from level 4 - i to 3 - i
+        self.dec = nn.ModuleList([SlimConvTranspose2d(dec[i], dec[i + 1], 4, 2, 1, min_channels=f(3 - i),
+                                                      min_in_channels=f(4 - i)) for i in range(4)])
+        self.dec_bn = nn.ModuleList([bn(c, 3 - i) for i, c in enumerate(dec[1:])])
         self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
-        self.head_bn = bn(a // 8)
+        self.head_bn = bn(a // 8, 0)
         self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
         self.signed_head = bool(signed_head)
         # the readout of relu(-x); its bias adds to out's (both start at PyTorch's default init)
@@ -138,11 +158,11 @@ class SlimmableDepthNet(nn.Module):
 
     @classmethod
     def from_config(cls, cfg) -> SlimmableDepthNet:
-        """The network an MDEConfig trains (alpha, widths, depth range, floor, activation resolved,
+        """The network an MDEConfig trains (alpha, widths, depth range, floors, activation resolved,
         image skip, encoder residuals, signed head)."""
         activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
         return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip,
-                   cfg.encoder_residuals, cfg.signed_head)
+                   cfg.encoder_residuals, cfg.signed_head, cfg.deep_min_channels)
 
     @property
     def rho(self) -> float:
@@ -194,41 +214,51 @@ class SlimmableDepthNet(nn.Module):
     def config(self) -> dict:
         return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
                 "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip,
-                "encoder_residuals": self.encoder_residuals, "signed_head": self.signed_head}
+                "encoder_residuals": self.encoder_residuals, "signed_head": self.signed_head,
+                "deep_min_channels": self.deep_min_channels}
+
+
+def level_floor(level: int, min_channels: int, deep_min_channels: int = 0) -> int:
+    """The channel floor of a hidden layer at resolution 1/2^level: ``deep_min_channels`` from
+    DEEP_LEVEL on (where it is above ``min_channels``), else ``min_channels``."""
+    return max(min_channels, deep_min_channels) if level >= DEEP_LEVEL else min_channels
 
 
 def macs(alpha: int, rho: float, height: int, width: int, min_channels: int = 1, image_skip: bool = False,
-         encoder_residuals: int = 0, signed_head: bool = False) -> int:
+         encoder_residuals: int = 0, signed_head: bool = False, deep_min_channels: int = 0) -> int:
     """Multiply-accumulates of one forward pass at width rho on an (height, width) image."""
     h, w = math.ceil(height / 16) * 16, math.ceil(width / 16) * 16
     a = alpha
-    c = lambda ch: active(ch, rho, min_channels)  # noqa: E731
-    total, chans = 0, [3, c(a // 8), c(a // 4), c(a // 2), c(a)]
+    c = lambda ch, level: active(ch, rho, level_floor(level, min_channels, deep_min_channels))  # noqa: E731
+    total, chans = 0, [3, c(a // 8, 1), c(a // 4, 2), c(a // 2, 3), c(a, 4)]  # chans[i]: level i
     for i in range(4):
         total += (h >> (i + 1)) * (w >> (i + 1)) * chans[i] * chans[i + 1] * 16
         if i in RESIDUAL_STAGES:
             total += encoder_residuals * (h >> (i + 1)) * (w >> (i + 1)) * chans[i + 1] ** 2 * 9
-    total += 3 * (h >> 4) * (w >> 4) * c(a) * c(a) * 9
-    dec = [c(a), c(a // 2), c(a // 4), c(a // 8), c(a // 8)]
+    total += 3 * (h >> 4) * (w >> 4) * c(a, 4) * c(a, 4) * 9
+    dec = [c(a, 4), c(a // 2, 3), c(a // 4, 2), c(a // 8, 1), c(a // 8, 0)]  # dec[i]: level 4 - i
     for i in range(4):
         total += (h >> (4 - i)) * (w >> (4 - i)) * dec[i] * dec[i + 1] * 16
-    total += h * w * (c(a // 8) ** 2 * 9 + c(a // 8) * (2 if signed_head else 1))
+    total += h * w * (c(a // 8, 0) ** 2 * 9 + c(a // 8, 0) * (2 if signed_head else 1))
     if image_skip:
-        total += h * w * 3 * c(a // 8) * 9
+        total += h * w * 3 * c(a // 8, 0) * 9
     return int(total)
 
 
 def priced_size(alpha: int, rho: float, min_channels: int = 1, height: int = 72, width: int = 128,
-                image_skip: bool = False, encoder_residuals: int = 0, signed_head: bool = False) -> float:
+                image_skip: bool = False, encoder_residuals: int = 0, signed_head: bool = False,
+                deep_min_channels: int = 0) -> float:
     """The network size an energy profile prices width rho at: alpha * rho for DGNLNet's shape under
-    the paper's rule (``min_channels`` 1, no image skip, no encoder residuals, no signed head); otherwise
+    the paper's rule (``min_channels`` 1, no deep floor, no image skip, no encoder residuals, no signed head); otherwise
     the size of DGNLNet's static network (rho 1, none of those) of equal multiply-accumulates, log-linear
     between the static sizes alpha * 2^k (up to 4 alpha; never below alpha * rho). The image size sets
     how much the full-resolution layers weigh (quick's 72 x 128 by default)."""
     nominal = alpha * rho
-    if (min_channels <= 1 and not image_skip and not encoder_residuals and not signed_head) or rho == 0:
+    if (max(min_channels, deep_min_channels) <= 1 and not image_skip and not encoder_residuals
+            and not signed_head) or rho == 0:
         return nominal
-    target = macs(alpha, rho, height, width, min_channels, image_skip, encoder_residuals, signed_head)
+    target = macs(alpha, rho, height, width, min_channels, image_skip, encoder_residuals, signed_head,
+                  deep_min_channels)
     sizes = [4 * alpha / 2**k for k in range(14) if 4 * alpha / 2**k >= 1]  # static sizes, largest first
     work = [macs(max(round(s), 1), 1.0, height, width) for s in sizes]
     for big, small, w_big, w_small in zip(sizes, sizes[1:], work, work[1:], strict=False):

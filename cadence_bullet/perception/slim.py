@@ -22,15 +22,17 @@ def active(channels: int, rho: float, floor: int = 1) -> int:
 class _Slim(nn.Module):
     """Mixin: a layer whose active input/output channel counts follow the model's width."""
 
-    def __init__(self, slim_in: bool, slim_out: bool, min_channels: int = 1):
+    def __init__(self, slim_in: bool, slim_out: bool, min_channels: int = 1, min_in_channels: int | None = None):
         super().__init__()
         self.slim_in = slim_in
         self.slim_out = slim_out
         self.min_channels = int(min_channels)
+        # the input's floor is the producing layer's output floor (another where the resolution changes)
+        self.min_in_channels = self.min_channels if min_in_channels is None else int(min_in_channels)
         self.rho = 1.0
 
     def _counts(self, in_ch: int, out_ch: int) -> tuple[int, int]:
-        return (active(in_ch, self.rho, self.min_channels) if self.slim_in else in_ch,
+        return (active(in_ch, self.rho, self.min_in_channels) if self.slim_in else in_ch,
                 active(out_ch, self.rho, self.min_channels) if self.slim_out else out_ch)
 
     def _sliced(self, weight: torch.Tensor, bias: torch.Tensor, w_index: tuple, o: int):
@@ -48,12 +50,14 @@ class _Slim(nn.Module):
 
 
 class SlimConv2d(_Slim):
-    """Conv2d over the first ceil(rho * C) channels (at least ``min_channels``); ``slim_in=False``
-    for the input layer (RGB), ``slim_out=False`` for the output layer."""
+    """Conv2d over the first ceil(rho * C) channels (at least ``min_channels`` out and
+    ``min_in_channels`` in, by default the same); ``slim_in=False`` for the input layer (RGB),
+    ``slim_out=False`` for the output layer."""
 
     def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
-                 dilation: int = 1, slim_in: bool = True, slim_out: bool = True, min_channels: int = 1):
-        super().__init__(slim_in, slim_out, min_channels)
+                 dilation: int = 1, slim_in: bool = True, slim_out: bool = True, min_channels: int = 1,
+                 min_in_channels: int | None = None):
+        super().__init__(slim_in, slim_out, min_channels, min_in_channels)
         self.conv = nn.Conv2d(in_ch, out_ch, kernel_size, stride, padding, dilation)
 
     def active_weights(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -105,8 +109,9 @@ def weighted_channel_sum(channels: tuple[torch.Tensor, ...], weights: torch.Tens
 
 class SlimConvTranspose2d(_Slim):
     def __init__(self, in_ch: int, out_ch: int, kernel_size: int, stride: int = 1, padding: int = 0,
-                 slim_in: bool = True, slim_out: bool = True, min_channels: int = 1):
-        super().__init__(slim_in, slim_out, min_channels)
+                 slim_in: bool = True, slim_out: bool = True, min_channels: int = 1,
+                 min_in_channels: int | None = None):
+        super().__init__(slim_in, slim_out, min_channels, min_in_channels)
         self.conv = nn.ConvTranspose2d(in_ch, out_ch, kernel_size, stride, padding)
 
     def forward(self, x: torch.Tensor, output_size: list[int] | None = None) -> torch.Tensor:

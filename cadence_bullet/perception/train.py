@@ -37,9 +37,10 @@ from cadence_bullet.perception.network import SlimmableDepthNet, priced_size, re
 from cadence_bullet.perception.slim import calibrate_batch_norm
 
 NETWORK_BEFORE_SWITCHES = {"min_channels": 1, "activation": "selu", "image_skip": False, "encoder_residuals": 0,
-                           "signed_head": False}
+                           "signed_head": False, "deep_min_channels": 0}
 """What a model folder's config.json from before the channel floor, the activation switch, the
-image skip, the encoder residuals and the signed head means by leaving them out: the paper's network."""
+image skip, the encoder residuals, the signed head and the deep floor means by leaving them out: the
+paper's network."""
 
 LOSS_FLOOR_M = 0.5
 """Depths are floored here (metres) before a log or an inverse: the camera's near plane is 0.1 m,
@@ -358,7 +359,7 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
 class ModelSpec:
     """What a model folder holds: the network's alpha, its widths (largest first), the depth range
     (metres), the image size it was trained on (pixels), its channel floor, its activation, its
-    image skip, its encoder residual blocks per stage and its signed head."""
+    image skip, its encoder residual blocks per stage, its signed head and its deep floor."""
 
     alpha: int
     rhos: tuple[float, ...]
@@ -370,16 +371,17 @@ class ModelSpec:
     image_skip: bool = False
     encoder_residuals: int = 0
     signed_head: bool = False
+    deep_min_channels: int = 0
 
     def network(self) -> SlimmableDepthNet:
         """A freshly initialised network of this shape (load weights into it)."""
         return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation,
-                                 self.image_skip, self.encoder_residuals, self.signed_head)
+                                 self.image_skip, self.encoder_residuals, self.signed_head, self.deep_min_channels)
 
     def priced_size(self, rho: float) -> float:
         """The network size an energy profile prices width rho at (perception.network.priced_size)."""
         return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px, self.image_skip,
-                           self.encoder_residuals, self.signed_head)
+                           self.encoder_residuals, self.signed_head, self.deep_min_channels)
 
 
 def model_spec(folder: str | Path) -> ModelSpec:
@@ -392,7 +394,7 @@ def model_spec(folder: str | Path) -> ModelSpec:
         return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
                          int(image["height_px"]), int(image["width_px"]), int(net["min_channels"]),
                          str(net["activation"]), bool(net["image_skip"]), int(net["encoder_residuals"]),
-                         bool(net["signed_head"]))
+                         bool(net["signed_head"]), int(net["deep_min_channels"]))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:

@@ -167,6 +167,48 @@ def test_channel_floor_keeps_every_hidden_layer_at_least_that_wide():
     assert macs(64, 0.125, 72, 128, 4) > 4 * macs(64, 0.125, 72, 128)
 
 
+def test_the_deep_floor_widens_only_the_low_resolution_layers_and_is_priced_for_their_work():
+    from cadence_bullet.perception.network import DEEP_LEVEL
+
+    torch.manual_seed(0)
+    plain = SlimmableDepthNet(64, RHOS, min_channels=4)
+    deep = SlimmableDepthNet(64, RHOS, min_channels=4, deep_min_channels=8)
+    k = RHOS.index(0.125)
+
+    def kept(net):  # rho 1/8's channels of each encoder stage (level i + 1), the middle (4), the decoder (3 - i)
+        enc = [bn.bns[k].num_features for bn in net.enc_bn]
+        return enc, net.mid_bn[0].bns[k].num_features, [bn.bns[k].num_features for bn in net.dec_bn]
+
+    # levels 1, 2, 3, 4 hold a/8, a/4, a/2, a = 8, 16, 32, 64 channels: ceil(rho * C) is 1, 2, 4, 8
+    assert kept(plain) == ([4, 4, 4, 8], 8, [4, 4, 4, 4])
+    floored = [max(c, 8) if level >= DEEP_LEVEL else c for level, c in zip((1, 2, 3, 4), [4, 4, 4, 8], strict=True)]
+    assert kept(deep) == (floored, 8, [floored[2], floored[1], floored[0], 4])
+    assert deep.head_bn.bns[k].num_features == 4  # full resolution keeps min_channels
+    # the same convolutions, of which rho 1/8 uses wider slices; only its own norms grow
+    grown = {n for n, t in deep.state_dict().items() if t.shape != plain.state_dict()[n].shape}
+    assert sorted(deep.state_dict()) == sorted(plain.state_dict()) and grown
+    assert all(".bns.2." in n or ".bns.3." in n for n in grown)  # rho 1/4's and 1/8's: rho 1 and 1/2 keep >= 8
+    x = _rgb()
+    for rho in RHOS:
+        deep.eval().set_width(rho)
+        assert deep(x).shape == (2, 1, 36, 64)
+    plain.load_state_dict({n: t for n, t in deep.state_dict().items() if n not in grown}, strict=False)
+    for rho in (1.0, 0.5):  # nothing changes where ceil(rho * C) >= 8 at every low-resolution layer
+        deep.set_width(rho)
+        plain.eval().set_width(rho)
+        torch.testing.assert_close(deep(x), plain(x), rtol=0, atol=0)
+    assert SlimmableDepthNet(**deep.config()).config() == deep.config() and deep.config()["deep_min_channels"] == 8
+    with pytest.raises(ValueError, match="deep_min_channels"):
+        SlimmableDepthNet(64, RHOS, deep_min_channels=-1)
+    # its work: only where a low-resolution layer was below the deep floor (rho 1 and 1/2 are not)
+    for rho in (1.0, 0.5):
+        assert macs(64, rho, 72, 128, 4, deep_min_channels=8) == macs(64, rho, 72, 128, 4)
+    assert macs(64, 0.125, 72, 128, 4, deep_min_channels=8) > macs(64, 0.125, 72, 128, 4)
+    assert priced_size(64, 0.125, 4, deep_min_channels=8) > priced_size(64, 0.125, 4)
+    assert priced_size(64, 0.125, 4, deep_min_channels=2) == priced_size(64, 0.125, 4)  # a lower one does nothing
+    assert 8 < priced_size(64, 0.125, 1, deep_min_channels=8) < priced_size(64, 0.125, 4)  # the paper's rule up top
+
+
 def test_priced_size_is_the_static_size_of_equal_work():
     assert [priced_size(64, r) for r in RHOS] == [64 * r for r in RHOS]  # the paper's rule: alpha * rho
     sizes = [priced_size(64, r, 4) for r in RHOS]

@@ -317,23 +317,24 @@ def test_validation_runs_on_a_draw_of_val_images(tiny_ds, tmp_path):
 def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_paper(tiny_ds, tmp_path):
     cfg = apply_overrides(get_preset("tiny").mde, {"epochs": 1, "min_channels": 1, "activation": "selu",
                                                    "image_skip": False, "encoder_residuals": 0, "signed_head": False,
-                                                   "val_images": 0})
+                                                   "deep_min_channels": 0, "val_images": 0})
     first = train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
     path = tmp_path / "m" / "config.json"
     old = json.loads(path.read_text())
     for part in ("network", "train"):  # as written before the floor, the activation, the skip, the residuals, the head
-        for key in ("min_channels", "activation", "image_skip", "encoder_residuals", "signed_head"):
+        for key in ("min_channels", "activation", "image_skip", "encoder_residuals", "signed_head",
+                    "deep_min_channels"):
             del old[part][key]
     del old["train"]["val_images"], old["train"]["full_width_share"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
-    assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals, spec.signed_head) == \
-        (1, "selu", False, 0, False)
+    assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals, spec.signed_head,
+            spec.deep_min_channels) == (1, "selu", False, 0, False, 0)
     assert net.image_conv is None and not any(len(stage) for stage in net.res) and net.out_negative is None
     assert isinstance(net.act, torch.nn.SELU)
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
     for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}, {"encoder_residuals": 1},
-                  {"signed_head": True}):
+                  {"signed_head": True}, {"deep_min_channels": 8}):
         with pytest.raises(Exception, match="other settings"):
             train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
@@ -381,7 +382,7 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     for f in ("r2_curves.png", "depth_examples.png", "r2_table.md", "finding.md", "results.json"):
         assert (tmp_path / "x" / f).stat().st_size > 100, f
     assert "configuration I" in (tmp_path / "x" / "finding.md").read_text()
-    # configuration I keeps the preset's channel floor, image skip and residual blocks, priced as
+    # configuration I keeps the preset's channel floors, image skip and residual blocks, priced as
     # DGNLNet's static size of equal work; configuration II the paper's rule, head and encoder (its point
     # is sizes 2 and 1), priced at alpha x rho; ``auto`` gives every network here SELU (at alpha 16 the
     # full-resolution layers have 2 channels)
@@ -391,8 +392,11 @@ def test_experiments_write_every_figure(tiny_ds, tmp_path):
     assert [model_spec(tmp_path / "x" / n).encoder_residuals for n in ("slim-I", "slim-II")] == \
         [base.encoder_residuals, 0] and base.encoder_residuals > 0
     assert [model_spec(tmp_path / "x" / n).signed_head for n in ("slim-I", "slim-II")] == [True, False]
+    assert [model_spec(tmp_path / "x" / n).deep_min_channels for n in ("slim-I", "slim-II")] == \
+        [base.deep_min_channels, 0] and base.deep_min_channels > base.min_channels
     slim_i, slim_ii = res["slim-I"]["priced_size"], res["slim-II"]["priced_size"]
-    shape_i = dict(image_skip=True, encoder_residuals=base.encoder_residuals, signed_head=True)
+    shape_i = dict(image_skip=True, encoder_residuals=base.encoder_residuals, signed_head=True,
+                   deep_min_channels=base.deep_min_channels)
     assert slim_i["1"] == priced_size(16, 1.0, base.min_channels, 36, 64, **shape_i) > 16
     assert slim_i["0.125"] == priced_size(16, 0.125, base.min_channels, 36, 64, **shape_i) > \
         priced_size(16, 0.125, base.min_channels, 36, 64) > 2
