@@ -362,6 +362,13 @@ class MDEConfig:
     epochs) move test AbsRel at rho 1 / 1/8 from 0.084 / 0.129 to 0.076 / 0.138 (means of seeds 7, 0,
     1), but the unseen world's rho 1 stays at 0.084 (seed 7); 3 of 12 (0.25) at seed 7: 0.078 / 0.128.
     Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
+    full_width_loss_weight: float = 1.0
+    """The widest width's loss counts this many times in each step's sum over the widths (1: every width
+    alike): the shared weights lean towards the widest width, which the narrow widths' losses otherwise
+    pull three ways. Unlike ``full_width_share`` every width still trains on every step. Quick, full
+    budget, 3.0 against 1 (seeds 7 / 0 / 1, 10,000 test images): rho 1 AbsRel 0.0825 / 0.084 / 0.085 ->
+    0.080 / 0.085 / 0.082, rho 1/8 0.109 / 0.109 / 0.118 -> 0.111 / 0.116 / 0.117, rho 1/8 delta < 1.25 at
+    seed 0 0.855 -> 0.849 (below the 0.85 target): a trade, not a gain; 1 for quick (README)."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
@@ -387,6 +394,8 @@ class MDEConfig:
         _check(self.min_channels >= 1, f"mde.min_channels must be >= 1, got {self.min_channels}")
         _check(self.deep_min_channels >= 0, f"mde.deep_min_channels must be >= 0, got {self.deep_min_channels}")
         _check(0 <= self.full_width_share < 1, f"mde.full_width_share must be in [0, 1), got {self.full_width_share}")
+        _check(self.full_width_loss_weight > 0,
+               f"mde.full_width_loss_weight must be > 0, got {self.full_width_loss_weight}")
         _check(self.encoder_residuals >= 0, f"mde.encoder_residuals must be >= 0, got {self.encoder_residuals}")
         counts = (self.max_train_images, self.bn_calibration_images, self.val_images)
         _check(self.lr > 0 and self.weight_decay >= 0 and min(counts) >= 0,

@@ -90,14 +90,16 @@ def run(seed: int = 7, log=print) -> dict:
     gen = torch.Generator().manual_seed(seed)
     auto = "channels_last" if memory_format("auto") is torch.channels_last else "contiguous"
 
-    def images_per_s(layout: torch.memory_format) -> float:
+    def recipe_step(layout: torch.memory_format, share_stem: bool = True):
+        """A function running one training step of a fresh quick network, as train_mde runs it."""
         net = SlimmableDepthNet.from_config(q).to(memory_format=layout)
         opt = make_optimizer(net, q)
         xs = x.contiguous(memory_format=layout)
+        return lambda: train_step(net, opt, xs, y, q.distill, q.loss, step_widths(net.rhos, q.width_sampling, gen),
+                                  q.grad_weight, share_stem)
 
-        def step():
-            train_step(net, opt, xs, y, q.distill, q.loss, step_widths(net.rhos, q.width_sampling, gen), q.grad_weight)
-
+    def images_per_s(layout: torch.memory_format) -> float:
+        step = recipe_step(layout)
         step()
         t, n = time.perf_counter(), 0
         while time.perf_counter() - t < 5.0:
@@ -111,6 +113,19 @@ def run(seed: int = 7, log=print) -> dict:
     for name, layout in layouts.items():
         out[f"train_images_per_s_{name}"] = images_per_s(layout)
     out["train_layout_auto"] = auto
+    # the image-level convolutions once a step for all widths (train_step's share_stem) against once a
+    # width: a few percent, less than the machine's drift between 5-second windows, so in alternating rounds
+    steps = {share: recipe_step(layouts[auto], share) for share in (True, False)}
+    times: dict[bool, list[float]] = {True: [], False: []}
+    for k in range(16):
+        for share in (True, False) if k % 2 else (False, True):
+            t = time.perf_counter()
+            for _ in range(3):
+                steps[share]()
+            times[share].append((time.perf_counter() - t) / 3 * 1000)
+    out["train_step_ms_shared_stem"] = round(float(np.median(times[True][2:])), 1)  # rounds 0-1: warm-up
+    out["train_step_ms_per_width_stem"] = round(float(np.median(times[False][2:])), 1)
+    out["train_shared_stem_speedup"] = round(out["train_step_ms_per_width_stem"] / out["train_step_ms_shared_stem"], 3)
     out["train_images_per_s"] = out[f"train_images_per_s_{auto}"]
     out["train_images_per_s_default_malloc"] = default_malloc
     out["train_retained_malloc_speedup"] = round(out["train_images_per_s"] / default_malloc, 2)
@@ -120,6 +135,9 @@ def run(seed: int = 7, log=print) -> dict:
         f"images/s as train_mde runs it ({auto}, freed memory retained), {default_malloc:.0f} with glibc's "
         f"default malloc ({out['train_retained_malloc_speedup']:.2f}x); channels-last "
         f"{out['train_images_per_s_channels_last']:.0f}, contiguous {out['train_images_per_s_contiguous']:.0f} "
-        f"({out['train_channels_last_speedup']:.2f}x; auto picks {auto} on {torch.backends.cpu.get_cpu_capability()})")
+        f"({out['train_channels_last_speedup']:.2f}x; auto picks {auto} on {torch.backends.cpu.get_cpu_capability()}); "
+        f"a step with the image-level convolutions once for all widths {out['train_step_ms_shared_stem']:.0f} ms, "
+        f"once a width {out['train_step_ms_per_width_stem']:.0f} ms ({out['train_shared_stem_speedup']:.2f}x; "
+        f"medians of alternating rounds)")
     log(f"target: slimmed within 1.3x of static ({out['slim_overhead_max']:.2f}x worst)")
     return out

@@ -29,6 +29,7 @@ at full resolution: capacity for the narrow widths where it is cheap (DEEP_FLOOR
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -172,15 +173,38 @@ class SlimmableDepthNet(nn.Module):
     def set_width(self, rho: float) -> None:
         set_width(self, rho)
 
-    def forward(self, rgb: torch.Tensor) -> torch.Tensor:
-        n, _, h, w = rgb.shape
+    def _image(self, rgb: torch.Tensor) -> torch.Tensor:
+        """The normalised image (N, 3, H', W'), replicate-padded to H', W' multiples of 16."""
+        h, w = rgb.shape[-2:]
         x = (rgb.float() - self.mean) / self.std
         ph, pw = (-h) % 16, (-w) % 16  # four stride-2 stages: pad to a multiple of 16, crop after
         if ph or pw:
             x = nn.functional.pad(x, (0, pw, 0, ph), mode="replicate")
-        image, skips = x, []
-        for conv, bn, res, res_bn in zip(self.enc, self.enc_bn, self.res, self.res_bn, strict=True):
-            x = self.act(bn(conv(x)))
+        return x
+
+    def shared_stem(self, rgb: torch.Tensor) -> SharedStem:
+        """The work on the image itself that every width of one training step repeats, done once at
+        the widest width: a narrower width's first encoder convolution and image-skip convolution
+        are the first channels of the widest one's (their input, the image, is not slimmed). The
+        network's width is left as it was."""
+        was = self.rho
+        set_width(self, self.rhos[0])
+        try:
+            image = self._image(rgb)
+            return SharedStem(image, self.enc[0](image),
+                              self.image_conv(image) if self.image_conv is not None else None)
+        finally:
+            set_width(self, was)
+
+    def forward(self, rgb: torch.Tensor, stem: SharedStem | None = None) -> torch.Tensor:
+        """Depth (N, 1, H, W) metres of (N, 3, H, W) RGB at the current width; ``stem`` (from
+        :meth:`shared_stem` on the same images) replaces the image-level work with slices of it."""
+        n, _, h, w = rgb.shape
+        image = self._image(rgb) if stem is None else stem.image
+        x, skips = image, []
+        for k, (conv, bn, res, res_bn) in enumerate(zip(self.enc, self.enc_bn, self.res, self.res_bn, strict=True)):
+            x = stem.enc0[:, :conv.active_out()] if stem is not None and k == 0 else conv(x)
+            x = self.act(bn(x))
             for block, block_bn in zip(res, res_bn, strict=True):
                 x = x + self.act(block_bn(block(x)))
             skips.append(x)
@@ -192,7 +216,7 @@ class SlimmableDepthNet(nn.Module):
                 x = x + skips[2 - i]
         x = self.head(x)
         if self.image_conv is not None:
-            x = x + self.image_conv(image)
+            x = x + (self.image_conv(image) if stem is None else stem.image_skip[:, :self.image_conv.active_out()])
         x = self.head_bn(x)
         if self.out_negative is not None:
             z = self._signed_readout(x)
@@ -216,6 +240,34 @@ class SlimmableDepthNet(nn.Module):
                 "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip,
                 "encoder_residuals": self.encoder_residuals, "signed_head": self.signed_head,
                 "deep_min_channels": self.deep_min_channels}
+
+
+@dataclass(frozen=True)
+class SharedStem:
+    """What :meth:`SlimmableDepthNet.shared_stem` computes once per training step for every width.
+
+    image: (N, 3, H', W') the normalised, padded image; enc0: (N, C1, H'/2, W'/2) the first encoder
+    convolution's output at the widest width, before its norm; image_skip: (N, C0, H', W') the
+    image-skip convolution's at the widest width, or None (no image skip).
+    """
+
+    image: torch.Tensor
+    enc0: torch.Tensor
+    image_skip: torch.Tensor | None
+
+    def leaves(self) -> SharedStem:
+        """The same tensors detached as leaves that collect each width's gradient (their ``.grad``
+        sums over the widths' backward passes): pass these to the widths' forwards."""
+        leaf = lambda t: None if t is None else t.detach().requires_grad_()  # noqa: E731
+        return SharedStem(self.image, leaf(self.enc0), leaf(self.image_skip))
+
+    def backward(self, leaves: SharedStem) -> None:
+        """Carry the widths' summed gradient in ``leaves`` back through the shared convolutions
+        once (what each width's backward would have done into the same weights)."""
+        pairs = [(t, g.grad) for t, g in ((self.enc0, leaves.enc0), (self.image_skip, leaves.image_skip))
+                 if t is not None and g.grad is not None]
+        if pairs:
+            torch.autograd.backward([t for t, _ in pairs], [g for _, g in pairs])
 
 
 def level_floor(level: int, min_channels: int, deep_min_channels: int = 0) -> int:

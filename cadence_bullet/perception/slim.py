@@ -66,6 +66,10 @@ class SlimConv2d(_Slim):
         i, o = self._counts(c.in_channels, c.out_channels)
         return self._sliced(c.weight, c.bias, (slice(0, o), slice(0, i)), o)
 
+    def active_out(self) -> int:
+        """Output channels at the current width."""
+        return self._counts(self.conv.in_channels, self.conv.out_channels)[1]
+
     def is_readout(self) -> bool:
         """A 1x1 convolution to one channel of at most READOUT_MAX_INPUTS active inputs: run as
         :func:`weighted_channel_sum` (the depth head's output)."""

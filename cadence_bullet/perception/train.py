@@ -103,33 +103,42 @@ def step_widths(rhos: tuple[float, ...], sampling: str, gen: torch.Generator) ->
 
 def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Tensor, depth: torch.Tensor,
                distill: bool = False, loss: str = "l1", rhos: tuple[float, ...] | None = None,
-               grad_weight: float = 0.0) -> dict[float, float]:
+               grad_weight: float = 0.0, share_stem: bool = True, full_width_weight: float = 1.0) -> dict[float, float]:
     """One optimizer step: ``loss`` (see :func:`depth_loss`), plus ``grad_weight`` times
     :func:`gradient_loss`, summed over the widths ``rhos`` (default: all of the network's), largest
-    first; with ``distill`` every narrower width also learns the widest one's prediction (in-place
-    distillation).
+    first, the network's widest width ``full_width_weight`` times; with ``distill`` every narrower width
+    also learns the widest one's prediction (in-place distillation). With ``share_stem`` (and more than
+    one width) the convolutions of the image itself run once for all widths
+    (SlimmableDepthNet.shared_stem: the same sums to float rounding, 1.04-1.05x a quick step,
+    ``python -m cadence_bullet.bench mde``).
 
     Args:
         rgb: (N, 3, H, W) uint8 or float in [0, 255]; depth: (N, 1, H, W) metres.
 
     Returns:
-        the loss of each width trained.
+        the loss of each width trained (unweighted).
     """
     net.train()
     opt.zero_grad(set_to_none=True)
+    widths = sorted(rhos or net.rhos, reverse=True)
+    stem = net.shared_stem(rgb) if share_stem and len(widths) > 1 else None
+    leaves = stem.leaves() if stem is not None else None
     losses, teacher = {}, None
-    for rho in sorted(rhos or net.rhos, reverse=True):
+    for rho in widths:
         net.set_width(rho)
-        pred = net(rgb)
+        pred = net(rgb, leaves)
         value = depth_loss(pred, depth, loss, net.max_depth)
         if grad_weight:
             value = value + grad_weight * gradient_loss(pred, depth)
         if distill and teacher is not None:
             value = value + depth_loss(pred, teacher, loss, net.max_depth)
-        value.backward()  # one backward per width keeps memory at one graph; gradients add up
+        # one backward per width keeps memory at one graph; gradients add up
+        (value * full_width_weight if rho == net.rhos[0] and full_width_weight != 1 else value).backward()
         if teacher is None:
             teacher = pred.detach()
         losses[rho] = float(value.detach())
+    if stem is not None:
+        stem.backward(leaves)
     opt.step()
     return losses
 
@@ -274,8 +283,9 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
     if cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
         old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
-        # nor the val subset, nor the widest-only epochs
-        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, **old.get("train", {})}
+        # nor the val subset, nor the widest-only epochs, nor the widest width's loss weight
+        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, "full_width_loss_weight": 1.0,
+                     **old.get("train", {})}
         if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
             raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
     atomic_write_json(cfg_path, config)
@@ -318,7 +328,8 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
             rgb, depth = augment(batch["rgb"], batch["depth"], gen) if cfg.augment else (batch["rgb"], batch["depth"])
             rgb = rgb.contiguous(memory_format=layout)
             widths = (net.rhos[0],) if epoch < widest_only_epochs else step_widths(net.rhos, cfg.width_sampling, gen)
-            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight).items():
+            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight,
+                                   full_width_weight=cfg.full_width_loss_weight).items():
                 sums[r] += v
                 counts[r] += 1
         sched.step()

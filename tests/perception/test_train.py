@@ -131,8 +131,8 @@ def test_the_first_full_width_epochs_train_the_widest_width_alone(tiny_ds, tmp_p
 
     trained = []
     real = train.train_step
-    monkeypatch.setattr(train, "train_step", lambda net, opt, rgb, depth, distill, loss, rhos, gw:
-                        trained.append(tuple(rhos)) or real(net, opt, rgb, depth, distill, loss, rhos, gw))
+    monkeypatch.setattr(train, "train_step", lambda net, opt, rgb, depth, distill, loss, rhos, gw, **kw:
+                        trained.append(tuple(rhos)) or real(net, opt, rgb, depth, distill, loss, rhos, gw, **kw))
     cfg = dataclasses.replace(get_preset("tiny").mde, epochs=3, full_width_share=0.7, max_train_images=8,
                               bn_calibration_images=0, val_images=2)
     train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
@@ -156,7 +156,7 @@ def test_training_on_several_worlds_joins_their_splits(tiny_ds, tmp_path, monkey
     seen = []
     real = train.train_step
     monkeypatch.setattr(train, "train_step",
-                        lambda net, opt, rgb, *a: seen.append(rgb.clone()) or real(net, opt, rgb, *a))
+                        lambda net, opt, rgb, *a, **kw: seen.append(rgb.clone()) or real(net, opt, rgb, *a, **kw))
     cfg = dataclasses.replace(tiny.mde, epochs=1, max_train_images=0, bn_calibration_images=0, batch_size=64)
     assert main(["mde", "train", "--preset", "tiny", "--dataset", str(tiny_ds), str(other), "--out",
                  str(tmp_path / "m"), "--epochs", "1", "--quiet"]) == 0
@@ -217,6 +217,84 @@ def test_a_step_lowers_every_widths_loss():
     for _ in range(30):
         last = train_step(net, opt, x, y)
     assert all(last[r] < first[r] for r in (1.0, 0.5))
+
+
+@pytest.mark.numerics
+def test_the_shared_stem_gives_every_width_the_same_prediction_and_the_same_gradients():
+    # the quick shape (floors, image skip, residual blocks, signed head) at a small image: a step with the
+    # image-level convolutions run once for all widths must be the step with each width running its own
+    cfg = get_preset("quick").mde
+    torch.manual_seed(0)
+    net = SlimmableDepthNet.from_config(cfg)
+    x = torch.randint(0, 255, (3, 3, 36, 64), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
+    y = 1 + 60 * torch.rand(3, 1, 36, 64, generator=torch.Generator().manual_seed(2))
+    net.set_width(0.25)
+    stem = net.shared_stem(x)
+    assert net.rho == 0.25  # the stem is the widest width's; the network's width is left alone
+    assert stem.enc0.shape[1] == 8 and stem.image_skip.shape[1] == 8  # alpha / 8 channels at rho 1
+    for rho in cfg.rhos:  # float32 sums in another order: 1e-5 of the depth range
+        net.set_width(rho)
+        torch.testing.assert_close(net(x, stem), net(x), rtol=0, atol=1e-5 * cfg.max_depth_m)
+
+    class NoStep:  # the gradients a step would apply, left in .grad
+        def zero_grad(self, set_to_none=True):
+            net.zero_grad(set_to_none=set_to_none)
+
+        def step(self):
+            pass
+
+    grads, losses = [], []
+    for share in (False, True):
+        losses.append(train_step(net, NoStep(), x, y, False, cfg.loss, None, cfg.grad_weight, share_stem=share))
+        grads.append({n: p.grad.clone() for n, p in net.named_parameters() if p.grad is not None})
+    assert losses[0].keys() == losses[1].keys() == set(cfg.rhos)
+    for rho in cfg.rhos:
+        assert losses[1][rho] == pytest.approx(losses[0][rho], rel=1e-5)
+    assert grads[0].keys() == grads[1].keys()
+    # the whole gradient to float32 rounding (a conv bias before a batch norm has zero gradient in exact
+    # arithmetic and rounding noise in either way: compared within the whole vector, not alone)
+    flat = [torch.cat([g[n].flatten() for n in sorted(g)]) for g in grads]
+    assert float((flat[1] - flat[0]).norm() / flat[0].norm()) < 1e-4
+    for name in ("enc.0.conv.weight", "image_conv.conv.weight"):  # the two convolutions the stem shares
+        scale = float(grads[0][name].abs().max())
+        torch.testing.assert_close(grads[1][name], grads[0][name], rtol=1e-4, atol=1e-4 * scale)
+
+
+@pytest.mark.numerics
+def test_the_full_width_loss_weight_scales_only_the_widest_widths_gradient(tiny_ds, tmp_path, monkeypatch):
+    import cadence_bullet.perception.train as train
+
+    torch.manual_seed(0)
+    net = SlimmableDepthNet(16, (1.0, 0.5))
+    x = torch.randint(0, 255, (2, 3, 32, 32), dtype=torch.uint8, generator=torch.Generator().manual_seed(1))
+    y = x.float().mean(1, keepdim=True) + 1
+
+    class NoStep:  # leaves the step's gradients in .grad
+        def zero_grad(self, set_to_none=True):
+            net.zero_grad(set_to_none=set_to_none)
+
+        def step(self):
+            pass
+
+    def grads(widths, weight):
+        losses = train_step(net, NoStep(), x, y, False, "log_l1", widths, 0.5, full_width_weight=weight)
+        return losses, torch.cat([(p.grad if p.grad is not None else torch.zeros_like(p)).flatten()
+                                  for p in net.parameters()])
+
+    (l1, g1), (l3, g3), (_, wide) = grads((1.0, 0.5), 1.0), grads((1.0, 0.5), 3.0), grads((1.0,), 1.0)
+    assert l3 == l1  # the losses reported are unweighted
+    # weight 3 adds twice the widest width's own gradient (float32 sums in another order)
+    torch.testing.assert_close(g3 - g1, 2 * wide, rtol=0, atol=1e-4 * float(g1.abs().max()))
+    # train_mde passes the config's weight to every step
+    seen = []
+    real = train.train_step
+    monkeypatch.setattr(train, "train_step", lambda *a, **kw: seen.append(kw["full_width_weight"]) or real(*a, **kw))
+    cfg = dataclasses.replace(get_preset("tiny").mde, epochs=1, max_train_images=8, bn_calibration_images=0,
+                              val_images=2, full_width_loss_weight=2.0)
+    train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None)
+    assert seen == [2.0]
+    with pytest.raises(ConfigError, match="mde.full_width_loss_weight"):
+        apply_overrides(cfg, {"full_width_loss_weight": 0})
 
 
 @pytest.mark.numerics
@@ -325,7 +403,7 @@ def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_pape
         for key in ("min_channels", "activation", "image_skip", "encoder_residuals", "signed_head",
                     "deep_min_channels"):
             del old[part][key]
-    del old["train"]["val_images"], old["train"]["full_width_share"]
+    del old["train"]["val_images"], old["train"]["full_width_share"], old["train"]["full_width_loss_weight"]
     path.write_text(json.dumps(old))
     spec, net = model_spec(tmp_path / "m"), load_model(tmp_path / "m")
     assert (spec.min_channels, spec.activation, spec.image_skip, spec.encoder_residuals, spec.signed_head,
