@@ -462,6 +462,21 @@ class NavConfig:
     magnitude it went (a blocked move otherwise leaves the observation unchanged; off on the paper
     preset)."""
 
+    map_in_obs: bool = False
+    """Add the map the flight builds from the depth it perceives to the observation (``map``: two
+    egocentric crops, ``nav.perceived_map``); off on the paper preset, whose observation is the
+    paper's."""
+    map_cells: int = 32
+    """Side of each of the map's two crops, cells (even): the fine one at the grid's resolution, the
+    coarse one twice its extent."""
+    map_range_m: float = 64.0
+    """Depth beyond this maps nothing past it, metres."""
+    map_visits: bool = True
+    """The map's crops hold the visit count of each cell (0, 1, 2, 3 or more)."""
+    map_bumps: bool = True
+    """A move the avoidance stopped short marks the cell it could not enter occupied (what the
+    distance sensor measured), so that the map learns the obstacles the depth maps missed."""
+
     shaping_per_action: float = 0.0
     """Potential-based shaping in training episodes: Phi = -this x the planner's actions to the goal,
     the reward gains gamma Phi(s') - Phi(s) (Ng et al. 1999; the optimal policy is unchanged, the
@@ -484,6 +499,9 @@ class NavConfig:
         _check(self.initial_rho in self.rhos, f"nav.initial_rho {self.initial_rho} is not one of nav.rhos")
         _check(self.time_limit_factor_train > 0 and self.time_limit_factor_eval > 0, "nav time limits > 0")
         _check(self.shaping_per_action >= 0, "nav.shaping_per_action must be >= 0")
+        _check(8 <= self.map_cells <= 128 and self.map_cells % 2 == 0,
+               f"nav.map_cells must be even and in [8, 128], got {self.map_cells}")
+        _check(0 < self.map_range_m <= 255, f"nav.map_range_m must be in (0, 255] metres, got {self.map_range_m}")
         _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
             self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 
@@ -537,6 +555,12 @@ class DQNConfig:
     start test success)."""
     cnn_features: int = 256
     """Width of the linear layer after the conv layers."""
+    map_cnn_channels: tuple[int, int, int] = (8, 16, 16)
+    """Filters of the three conv layers over the map's crops (``nav.map_in_obs``): 4 x 4 stride 2,
+    4 x 4 stride 2, 3 x 3 stride 1 (16-32-32 with 256 features costs 2.9x a step's time without
+    the map, this 1.6x)."""
+    map_features: int = 128
+    """Width of the linear layer after the map's conv layers."""
     q_head: Literal["joint", "factorised"] = "factorised"
     """The Q head after the hidden layers: one output per (motion, width) pair (joint, the paper's)
     or a state value plus a motion advantage plus a width advantage (factorised,
@@ -552,7 +576,8 @@ class DQNConfig:
 
     def __post_init__(self) -> None:
         _check(min(self.total_timesteps, self.batch_size, self.buffer_size, self.n_envs, self.train_freq, self.n_steps,
-                   self.gradient_steps, self.cnn_features, *self.cnn_channels) > 0, "dqn sizes must be > 0")
+                   self.gradient_steps, self.cnn_features, *self.cnn_channels, self.map_features,
+                   *self.map_cnn_channels) > 0, "dqn sizes must be > 0")
         _check(0 < self.gamma <= 1, "dqn.gamma must be in (0, 1]")
         _check(self.algorithm in ("double_dqn", "dqn"), f"dqn.algorithm {self.algorithm!r} is not double_dqn or dqn")
         _check(self.q_head in ("joint", "factorised"), f"dqn.q_head {self.q_head!r} is not joint or factorised")

@@ -54,7 +54,9 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
                policy_kwargs={"features_extractor_class": DepthStackExtractor, "net_arch": list(d.net_arch),
                               "features_extractor_kwargs": {"depth_encoding": d.depth_encoding,
                                                             "channels": tuple(d.cnn_channels),
-                                                            "cnn_dim": d.cnn_features}, **head}, **extra)
+                                                            "cnn_dim": d.cnn_features,
+                                                            "map_channels": tuple(d.map_cnn_channels),
+                                                            "map_dim": d.map_features}, **head}, **extra)
 
 
 def load_model(path: str | Path, class_name: str = "DQfD", env=None):

@@ -35,12 +35,19 @@ class DepthStackExtractor(BaseFeaturesExtractor):
     ``depth_encoding``: ``linear`` feeds metres / 255 (the near obstacles that matter then span
     only the first few hundredths of the range); ``inverse`` feeds 1 / metres (near 1, the sky
     1/255, a missing map 0), which spreads the near range out.
+
+    Where the observation holds the perceived map (``map``, (C, S, S) uint8, scaled to [0, 1] like
+    the depth), a second CNN reads it (``map_channels`` filters: 4 x 4 stride 2, 4 x 4 stride 2,
+    3 x 3 stride 1) -> map_dim, concatenated after the depth features.
     """
 
     def __init__(self, observation_space: spaces.Dict, cnn_dim: int = 256, scale_depth: bool = False,
-                 depth_encoding: str = "linear", channels: tuple[int, int, int] = (32, 64, 64)):
+                 depth_encoding: str = "linear", channels: tuple[int, int, int] = (32, 64, 64),
+                 map_channels: tuple[int, int, int] = (8, 16, 16), map_dim: int = 128):
         depth, vec = observation_space["depth"], observation_space["vec"]
-        super().__init__(observation_space, features_dim=cnn_dim + int(np.prod(vec.shape)))
+        has_map = "map" in observation_space.spaces
+        super().__init__(observation_space,
+                         features_dim=cnn_dim + int(np.prod(vec.shape)) + (map_dim if has_map else 0))
         c, h, w = depth.shape
         k1, k2 = (8, 4) if min(h, w) >= 36 else (4, 2)  # small maps: smaller first kernel and stride
         c1, c2, c3 = channels
@@ -50,6 +57,16 @@ class DepthStackExtractor(BaseFeaturesExtractor):
         with th.no_grad():
             n = self.cnn(th.zeros(1, c, h, w)).shape[1]
         self.linear = th.nn.Sequential(th.nn.Linear(n, cnn_dim), th.nn.ReLU())
+        self.map_cnn = None
+        if has_map:
+            mc, mh, mw = observation_space["map"].shape
+            m1, m2, m3 = map_channels
+            self.map_cnn = th.nn.Sequential(
+                th.nn.Conv2d(mc, m1, 4, 2, 1), th.nn.ReLU(), th.nn.Conv2d(m1, m2, 4, 2, 1), th.nn.ReLU(),
+                th.nn.Conv2d(m2, m3, 3, 1, 1), th.nn.ReLU(), th.nn.Flatten())
+            with th.no_grad():
+                n_map = self.map_cnn(th.zeros(1, mc, mh, mw)).shape[1]
+            self.map_linear = th.nn.Sequential(th.nn.Linear(n_map, map_dim), th.nn.ReLU())
         self.scale = 1.0 / 255.0 if scale_depth else 1.0
         if depth_encoding not in ("linear", "inverse"):
             raise ValueError(f"depth_encoding {depth_encoding!r} is not 'linear' or 'inverse'")
@@ -64,7 +81,10 @@ class DepthStackExtractor(BaseFeaturesExtractor):
         return th.where(metres > 0.5, 1.0 / metres.clamp(min=1.0), th.zeros_like(metres))
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
-        return th.cat([self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()], dim=1)
+        parts = [self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()]
+        if self.map_cnn is not None:
+            parts.append(self.map_linear(self.map_cnn(obs["map"].float() * self.scale)))
+        return th.cat(parts, dim=1)
 
 
 class FactorisedQHead(th.nn.Module):

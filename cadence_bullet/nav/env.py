@@ -11,6 +11,8 @@ key    shape, dtype            meaning
 ====== ======================= =====================================================================
 depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest first; all zero where
                                the FIFO is not yet full or the width was 0 (no image)
+map    (C, S, S) uint8         with ``nav.map_in_obs``: the map the flight has built from the depth it
+                               perceived, two egocentric crops (``nav.perceived_map``)
 vec    (v * tau,) float32      per step, newest first: distance to the target, bearing to the target
                                (world frame, or egocentric with straight ahead at 0.55 and the
                                wrap-around behind), distance to the map edge ahead, heading; with
@@ -58,8 +60,9 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import load_path_sets
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.nav.perceived_map import MapGeometry, PerceivedMap
 from cadence_bullet.sim.pose_sensor import PoseSensor
-from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG
+from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, move_heading
 
 MODES = ("adaptive", "static", "ground_truth")
 BACKENDS = ("cache", "live")
@@ -100,6 +103,8 @@ class Episode:
     """The share of the last move's magnitude flown (1 for rotations and at the start)."""
     world: int = 0
     """Which of the env's worlds the episode flies in."""
+    map: PerceivedMap | None = None
+    """The map built from the depth perceived so far (``nav.map_in_obs``)."""
 
 
 @dataclass
@@ -117,6 +122,8 @@ class NavWorld:
     """The planner on this world's motion model, built on first use."""
     seen_map: object = None
     """The seen-map expert's knowledge of this world (``data.seen_map.SeenMap``), built on first use."""
+    map_geometry: MapGeometry | None = None
+    """How perceived depth maps project onto this world's grid (``nav.map_in_obs``)."""
 
     @property
     def name(self) -> str:
@@ -203,10 +210,11 @@ class CadenceNavEnv(gym.Env):
             self.rhos = (float(static_rho),) if mode == "static" else (1.0,)
             self.action_space = spaces.Discrete(self.n_motion)
         t, h, w = self.nav.tau, self.nav.policy_height_px, self.nav.policy_width_px
-        self.observation_space = spaces.Dict({
-            "depth": spaces.Box(0, 255, (t, h, w), np.uint8),
-            "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32),
-        })
+        parts = {"depth": spaces.Box(0, 255, (t, h, w), np.uint8),
+                 "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32)}
+        if self.nav.map_in_obs:
+            parts["map"] = spaces.Box(0, 255, self.world.map_geometry.shape, np.uint8)
+        self.observation_space = spaces.Dict(parts)
         self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
         # the curriculum's levels pool every world's training paths: a path's id is its index after
         # the training paths of the worlds before its own (one world: the id is the index)
@@ -232,7 +240,13 @@ class CadenceNavEnv(gym.Env):
             raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
                                f"{req.get('moves')} vs {backend.moves_key}); rerun scripts/make_paths.py")
         ranges = self._range_table(backend.motion) if self.nav.range_in_vec else None
-        return NavWorld(backend, Path(paths_dir), req, paths, ranges)
+        geometry = None
+        if self.nav.map_in_obs:
+            nav, cam = self.nav, self.cfg.camera
+            geometry = MapGeometry(backend.n, backend.res, nav.policy_width_px, nav.policy_height_px, cam.hfov_deg,
+                                   cam.depth_kind == "planar", nav.map_range_m, nav.map_cells, nav.map_visits,
+                                   self.cfg.world.safety_margin_m)
+        return NavWorld(backend, Path(paths_dir), req, paths, ranges, map_geometry=geometry)
 
     def use_world(self, k: int) -> None:
         """Make world ``k`` the current one: its backend, grid, motion and path sets."""
@@ -331,6 +345,8 @@ class CadenceNavEnv(gym.Env):
                                math.ceil(k * int(ps.length[index])),
                                np.zeros((t, self.nav.policy_height_px, self.nav.policy_width_px), np.uint8),
                                np.zeros(self.nav.vec_per_step * t, np.float32), world=self.world_index)
+        if self.nav.map_in_obs:
+            self.episode.map = PerceivedMap(self.world.map_geometry, (tx, ty), self.cfg.paths.goal_radius_m / self.res)
         self._push(rho)
         return self._obs(), self._info(rho, *self.backend.cost(rho), False)
 
@@ -338,12 +354,19 @@ class CadenceNavEnv(gym.Env):
         e = self.episode
         e.depth[1:] = e.depth[:-1].copy()
         e.depth[0] = self.backend.perceive(e.ix, e.iy, e.heading, rho)
+        if e.map is not None:
+            e.map.observe(e.ix, e.iy, e.heading, e.depth[0])
+            e.map.visit(e.ix, e.iy)
         v = self.nav.vec_per_step
         e.vec[v:] = e.vec[:-v].copy()
         e.vec[:v] = self._vec(e)
 
     def _obs(self) -> dict:
-        return {"depth": self.episode.depth.copy(), "vec": self.episode.vec.copy()}
+        e = self.episode
+        obs = {"depth": e.depth.copy(), "vec": e.vec.copy()}
+        if e.map is not None:
+            obs["map"] = e.map.crops(e.ix, e.iy, e.heading)
+        return obs
 
     def optimal_actions(self) -> np.ndarray:
         """(n_actions,) bool: the actions that start a shortest path (fewest actions, the planner's
@@ -420,7 +443,11 @@ class CadenceNavEnv(gym.Env):
         shaped = self.nav.shaping_per_action > 0 and e.split == "train"
         if shaped:
             potential_before = self._potential(e)
+        heading = e.heading
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
+        if stopped is not None and e.map is not None and self.nav.map_bumps:
+            dx, dy = HEADING_STEP[move_heading(heading, self.motion.actions[motion].kind)]
+            e.map.occupy(e.ix + dx, e.iy + dy)  # off the map: the border, occupied already
         if self.nav.last_move_in_vec:
             want = self._move_cells[motion]
             e.last_stopped = stopped is not None

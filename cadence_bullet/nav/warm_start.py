@@ -33,7 +33,8 @@ from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 class Demonstrations:
     """N expert transitions.
 
-    obs, next_obs: dicts of ``depth`` (N, tau, H, W) uint8 and ``vec`` (N, 4 tau) float32;
+    obs, next_obs: dicts of the env's observation parts stacked (``depth`` (N, tau, H, W) uint8,
+    ``vec`` (N, v tau) float32, and ``map`` (N, C, S, S) uint8 where the env has one);
     actions: (N,) int64 the action taken; rewards: (N,) float32; dones: (N,) float32, 1 where the
     step reached the goal; expert: (N, n_actions) bool, the actions counted as expert; returns:
     (N,) float32, the discounted return (``dqn.gamma``) from each state to the end of its path.
@@ -102,7 +103,8 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
     table, n_motion, n_rho = planner.table, env.n_motion, len(env.rhos) if env.mode == "adaptive" else 1
     # each path's width draws come from the generator in path order, whatever order they are flown in
     widths = {i: gen.integers(n_rho, size=int(paths.length[i])) for i in idx}
-    keys = ("depth", "vec", "a", "r", "next_depth", "next_vec", "done", "expert")
+    parts = tuple(env.observation_space.spaces)
+    keys = (*parts, "a", "r", *(f"next_{k}" for k in parts), "done", "expert")
     per_path: dict[int, dict[str, list]] = {}
     for i in by_target(idx, paths.target):  # one search per target
         rows = per_path[i] = {k: [] for k in keys}
@@ -128,9 +130,11 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
                 width = int(widths[i][step])
             action = int(a) + n_motion * int(width)
             next_obs, reward, terminated, truncated, _ = env.step(action)
-            for k, v in (("depth", obs["depth"]), ("vec", obs["vec"]), ("a", action), ("r", reward),
-                         ("next_depth", next_obs["depth"]), ("next_vec", next_obs["vec"]),
-                         ("done", float(terminated)), ("expert", np.tile(motion_ok, n_rho))):
+            for k in parts:
+                rows[k].append(obs[k])
+                rows[f"next_{k}"].append(next_obs[k])
+            for k, v in (("a", action), ("r", reward), ("done", float(terminated)),
+                         ("expert", np.tile(motion_ok, n_rho))):
                 rows[k].append(v)
             obs = next_obs
             if terminated or truncated:
@@ -144,9 +148,9 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
         per_path[i]["ret"] = to_go[::-1]
     rows = {k: [v for i in idx for v in per_path[i][k]] for k in (*keys, "ret")}
     return Demonstrations(
-        obs={"depth": np.stack(rows["depth"]), "vec": np.stack(rows["vec"])},
+        obs={k: np.stack(rows[k]) for k in parts},
         actions=np.array(rows["a"], np.int64), rewards=np.array(rows["r"], np.float32),
-        next_obs={"depth": np.stack(rows["next_depth"]), "vec": np.stack(rows["next_vec"])},
+        next_obs={k: np.stack(rows[f"next_{k}"]) for k in parts},
         dones=np.array(rows["done"], np.float32), expert=np.stack(rows["expert"]),
         returns=np.array(rows["ret"], np.float32))
 
@@ -193,10 +197,10 @@ def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: i
             else:
                 optimal = env.optimal_actions()
             if optimal.any():  # not at the goal (nor cut off from it)
-                labelled[i].append((obs["depth"], obs["vec"], optimal))
+                labelled[i].append((obs, optimal))
     rows = [r for i in idx for r in labelled[i]]
-    return {"depth": np.stack([r[0] for r in rows]), "vec": np.stack([r[1] for r in rows])}, np.stack(
-        [r[2] for r in rows])
+    return {k: np.stack([r[0][k] for r in rows]) for k in env.observation_space.spaces}, np.stack(
+        [r[1] for r in rows])
 
 
 def expert_agreement(model, env: CadenceNavEnv, split: str = "test", batch_size: int = 1024,
