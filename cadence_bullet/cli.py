@@ -374,6 +374,40 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_baselines(args: argparse.Namespace) -> int:
+    import json
+
+    from cadence_bullet.config import apply_overrides
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.fsutil import atomic_write_json
+    from cadence_bullet.nav.baselines import BASELINES, evaluate_baselines
+    from cadence_bullet.nav.env import CadenceNavEnv
+
+    names = tuple(args.baselines.split(","))
+    unknown = [n for n in names if n not in BASELINES]
+    if unknown:
+        raise ConfigError(f"--baselines: unknown {', '.join(unknown)} (known: {', '.join(BASELINES)})")
+    if args.out.exists():
+        raise ConfigError(f"{args.out} exists: give a new --out (baselines never overwrite a file)")
+    cfg, _ = _config(args)
+    if args.world is None and cfg.nav.world_seeds:
+        args.world = [folders.world(cfg.name, s) for s in cfg.nav.world_seeds]
+    if args.world is None:
+        raise ConfigError("baselines needs --world (or nav.world_seeds)")
+    cache, paths = _nav_inputs(args)
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})  # map_plan flies on the perceived map
+    env = CadenceNavEnv(cache, paths, cfg, mode=args.mode, static_rho=args.static_rho,
+                        model=_predictions_name(args.predictions))
+    summaries = evaluate_baselines(env, args.split, names, args.n_paths)
+    atomic_write_json(args.out, {"split": args.split, "mode": args.mode, "static_rho": args.static_rho,
+                                 "worlds": [str(w) for w in args.world], "baselines": summaries})
+    for name, summary in summaries.items():
+        print(f"{name}: {args.split} success {summary['success_rate']:.3f}"
+              + "".join(f", {w} {v:.3f}" for w, v in summary.get("success_per_world", {}).items()))
+    print(json.dumps({"wrote": str(args.out)}))
+    return 0
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     from cadence_bullet.experiment.run import run_experiment
 
@@ -570,6 +604,27 @@ def build_parser() -> argparse.ArgumentParser:
                      help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
                           "over the whole map)")
     ev2.set_defaults(func=cmd_evaluate)
+
+    bl = sub.add_parser("baselines", help="random, greedy, A*, the seen-map expert and the planner on the "
+                                          "perceived map, on every path of a split",
+                        epilog="example: cadence baselines --preset quick --world worlds/quick-7 --split test "
+                               "--out runs/quick-7/baselines-test.json")
+    _add_config_args(bl)
+    bl.add_argument("--world", type=Path, nargs="+", default=None,
+                    help="world folders (default: the preset's nav.world_seeds at their default folders)")
+    bl.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
+    bl.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
+    bl.add_argument("--mode", choices=("static", "ground_truth"), default="ground_truth",
+                    help="the depth the perceived map is built from: the rendered depth, or the network's at "
+                         "--static-rho")
+    bl.add_argument("--static-rho", type=float, default=1.0)
+    bl.add_argument("--predictions", default=None, help="the depth network's model folder or 16-hex name")
+    bl.add_argument("--split", choices=("val", "test"), default="test")
+    bl.add_argument("--n-paths", type=_count, default=None, help="an even spread of this many paths")
+    bl.add_argument("--baselines", default=",".join(("random", "greedy", "astar", "seen_map", "map_plan")),
+                    help="comma-separated, of random, greedy, astar, seen_map, map_plan")
+    bl.add_argument("--out", type=Path, required=True, help="a new JSON file")
+    bl.set_defaults(func=cmd_baselines)
     return parser
 
 

@@ -236,3 +236,41 @@ class Planner:
             s = int(bfs.parent[s])
             states.append(s)
         return actions[::-1], states[::-1]
+
+
+def plan_steps(motion: GridMotion, table: np.ndarray, ctg: np.ndarray, state: int) -> np.ndarray:
+    """The single-cell steps of the shortest paths a cost-to-go prescribes from ``state``: for each
+    optimal motion there, the path that starts with it and then takes the lowest-index optimal
+    motion each action, every cell-to-cell step of its moves.
+
+    Args:
+        motion: the motion model the plan was made on (its actions and state indexing).
+        table: (n_actions, S) its transition table; ctg: (S,) the plan's cost-to-go
+            (:meth:`Planner.cost_to_go`).
+
+    Returns:
+        (k, 3) int64 rows (heading of the step, ix, iy of the cell it leaves). Where none of these
+        steps has become blocked, the plan's motions from ``state`` still reach the goal in the
+        actions it counted (a new obstacle elsewhere can only lengthen other paths, or stop a
+        long move short at a cell that is better, which a new plan would find).
+    """
+    from cadence_bullet.world.motion import HEADING_STEP, move_heading
+
+    n, rows = motion.n, []
+    if ctg[state] <= 0:
+        return np.zeros((0, 3), np.int64)
+    for first in np.flatnonzero(ctg[table[:, state]] == ctg[state] - 1):
+        s, a = state, int(first)
+        while True:
+            nxt = int(table[a, s])
+            if motion.steps[a]:
+                x, y, h = s // 4 // n, s // 4 % n, s % 4
+                hm = move_heading(h, motion.actions[a].kind)
+                dx, dy = HEADING_STEP[hm]
+                k = abs(nxt // 4 // n - x) + abs(nxt // 4 % n - y)
+                rows.extend((hm, x + j * dx, y + j * dy) for j in range(k))
+            s = nxt
+            if ctg[s] <= 0:
+                break
+            a = int(np.flatnonzero(ctg[table[:, s]] == ctg[s] - 1)[0])
+    return np.array(rows, np.int64).reshape(-1, 3)

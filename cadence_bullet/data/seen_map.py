@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from cadence_bullet.data.planning import Planner
+from cadence_bullet.data.planning import Planner, plan_steps
 from cadence_bullet.world.motion import HEADING_STEP, GridMotion
 
 _SAMPLES_PER_CELL = 3  # ray-march points per cell length: a ray cannot step over a cell's corner by more
@@ -99,7 +99,14 @@ class SeenMap:
 
 class SeenMapFlight:
     """The optimistic planner along one flight: :meth:`observe` each state the drone perceives
-    from, then ask :meth:`optimal_motions` there."""
+    from, then ask :meth:`optimal_motions` there.
+
+    The plan is redone only when a step of its shortest paths from the state asked about has
+    become blocked (:func:`~cadence_bullet.data.planning.plan_steps`): where those paths stand,
+    the plan's motions still reach the goal in the actions it counted. A newly seen obstacle can
+    also stop a long move short at a better cell, which only a new plan would find; the motions
+    given are then one optimal set short of a few ties (measured against replanning at every
+    step: tests/nav/test_perceived_map.py)."""
 
     def __init__(self, seen_map: SeenMap, target: tuple[int, int]):
         self.map = seen_map
@@ -110,21 +117,12 @@ class SeenMapFlight:
         self.replans = 0
         self._ctg: np.ndarray | None = None
         self._table: np.ndarray | None = None
+        self._optimistic = None
 
     def observe(self, ix: int, iy: int, heading: int) -> None:
-        """The drone perceives from (ix, iy, heading). The plan is redone (on the next question)
-        only when a newly seen cell turns a step the optimistic map took for free into a blocked one."""
+        """The drone perceives from (ix, iy, heading): what it sees joins the map."""
         cells = self.map.visible(ix, iy, heading)
-        new = cells[~self.seen[cells]]
-        if not len(new):
-            return
-        self.seen[new] = True
-        if self._ctg is not None:
-            dest = self.map.dest
-            newly = np.zeros_like(self.seen)
-            newly[new] = True
-            if ((dest >= 0) & newly[np.maximum(dest, 0)] & ~self.map.motion.step_free).any():
-                self._ctg = None
+        self.seen[cells] = True
 
     def optimistic_step_free(self) -> np.ndarray:
         """(4, n, n) bool: the drone's free steps where their cell is seen, every step into an
@@ -137,12 +135,17 @@ class SeenMapFlight:
         map from this state (:meth:`observe` it first). All False at the goal, or where even the
         optimistic map has no way there."""
         motion = self.map.motion
+        s = int(motion.state_index(ix, iy, heading))
+        if self._ctg is not None and self._ctg[s] > 0:
+            h, x, y = plan_steps(self._optimistic, self._table, self._ctg, s).T
+            dest = self.map.dest[h, x, y]
+            if (self.seen[dest] & ~motion.step_free[h, x, y]).any():  # a step of the plan is now blocked
+                self._ctg = None
         if self._ctg is None:
-            planner = Planner(motion.with_step_free(self.optimistic_step_free()), motion.grid_res_m,
-                              self.map.goal_radius_m)
+            self._optimistic = motion.with_step_free(self.optimistic_step_free())
+            planner = Planner(self._optimistic, motion.grid_res_m, self.map.goal_radius_m)
             self._table, self._ctg = planner.table, planner.cost_to_go(self.target)
             self.replans += 1
-        s = int(motion.state_index(ix, iy, heading))
         ctg = self._ctg
         if ctg[s] <= 0:
             return np.zeros(self._table.shape[0], bool)
