@@ -473,6 +473,9 @@ class NavConfig:
     """Depth beyond this maps nothing past it, metres."""
     map_visits: bool = True
     """The map's crops hold the visit count of each cell (0, 1, 2, 3 or more)."""
+    mask_blocked_moves: bool = False
+    """Add ``movable`` to the observation (which motions the avoidance's free distance lets move the
+    drone at all), and let the policy choose only among those (rotations always move it)."""
     map_bumps: bool = True
     """A move the avoidance stopped short marks the cell it could not enter occupied (what the
     distance sensor measured), so that the map learns the obstacles the depth maps missed."""

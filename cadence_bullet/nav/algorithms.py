@@ -13,7 +13,7 @@ from stable_baselines3 import DQN
 
 from cadence_bullet.config import Preset
 from cadence_bullet.nav.dqfd import DQfD
-from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN, FactorisedQPolicy
+from cadence_bullet.nav.dqn import DepthStackExtractor, DoubleDQN, FactorisedQPolicy, MaskedQPolicy
 
 ALGORITHMS = {"double_dqn": DoubleDQN, "dqn": DQN}
 CLASSES = {c.__name__: c for c in (DoubleDQN, DQfD, DQN)}
@@ -36,7 +36,7 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
     cls, d, q = model_class(cfg), cfg.dqn, cfg.dqfd
     extra = ({"demo_fraction": q.demo_in_batch, "demo_margin": q.demo_margin, "demo_weight": q.demo_margin_weight}
              if cls is DQfD else {})
-    policy, head = "MultiInputPolicy", {}
+    policy, head = (MaskedQPolicy if cfg.nav.mask_blocked_moves else "MultiInputPolicy"), {}
     if d.q_head == "factorised":
         nav_env = (env.envs[0] if hasattr(env, "envs") else env).unwrapped
         policy, head = FactorisedQPolicy, {"n_widths": int(nav_env.action_space.n) // nav_env.n_motion}

@@ -125,7 +125,27 @@ class FactorisedQHead(th.nn.Module):
         return q.reshape(len(features), self.n_widths * self.n_motions)
 
 
-class FactorisedQPolicy(MultiInputPolicy):
+def masked_q(q: th.Tensor, obs: dict[str, th.Tensor]) -> th.Tensor:
+    """(batch, n_actions) Q-values with the actions whose motion cannot move the drone set to -inf,
+    where the observation says which can (``movable``, ``nav.mask_blocked_moves``; every width of a
+    motion alike); the Q-values themselves where it does not. For choosing actions only: the TD
+    loss reads the unmasked values."""
+    movable = obs.get("movable") if isinstance(obs, dict) else None
+    if movable is None:
+        return q
+    ok = movable.bool().repeat(1, q.shape[1] // movable.shape[1])  # a = motion + n_motions * width
+    return q.masked_fill(~ok, float("-inf"))
+
+
+class MaskedQPolicy(MultiInputPolicy):
+    """SB3's MultiInputPolicy that chooses only among the motions the observation calls movable
+    (:func:`masked_q`)."""
+
+    def _predict(self, observation, deterministic: bool = True) -> th.Tensor:
+        return masked_q(self.q_net(observation), observation).argmax(dim=1).reshape(-1)
+
+
+class FactorisedQPolicy(MaskedQPolicy):
     """SB3's MultiInputPolicy whose Q-networks end in a :class:`FactorisedQHead`; ``n_widths``: the
     widths the action space holds (its size is n_motions x n_widths), 1 outside adaptive mode."""
 
@@ -170,7 +190,7 @@ class DoubleDQN(DQN):
 
     def _double_target(self, next_obs, rewards, dones, discounts) -> th.Tensor:
         with th.no_grad():
-            next_actions = self.q_net(next_obs).argmax(dim=1, keepdim=True)
+            next_actions = masked_q(self.q_net(next_obs), next_obs).argmax(dim=1, keepdim=True)
             next_q = th.gather(self.q_net_target(next_obs), 1, next_actions)
             return rewards + (1 - dones) * discounts * next_q
 

@@ -13,6 +13,8 @@ depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest 
                                the FIFO is not yet full or the width was 0 (no image)
 map    (C, S, S) uint8         with ``nav.map_in_obs``: the map the flight has built from the depth it
                                perceived, two egocentric crops (``nav.perceived_map``)
+movable (n_motion,) uint8       with ``nav.mask_blocked_moves``: 1 for each motion the avoidance's free
+                               distance lets move the drone (rotations always), 0 for a blocked one
 vec    (v * tau,) float32      per step, newest first: distance to the target, bearing to the target
                                (world frame, or egocentric with straight ahead at 0.55 and the
                                wrap-around behind), distance to the map edge ahead, heading; with
@@ -124,6 +126,8 @@ class NavWorld:
     """The seen-map expert's knowledge of this world (``data.seen_map.SeenMap``), built on first use."""
     map_geometry: MapGeometry | None = None
     """How perceived depth maps project onto this world's grid (``nav.map_in_obs``)."""
+    movable: np.ndarray | None = None
+    """(4, n, n, n_motion) uint8: which motions move the drone from each state (``nav.mask_blocked_moves``)."""
 
     @property
     def name(self) -> str:
@@ -214,6 +218,8 @@ class CadenceNavEnv(gym.Env):
                  "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32)}
         if self.nav.map_in_obs:
             parts["map"] = spaces.Box(0, 255, self.world.map_geometry.shape, np.uint8)
+        if self.nav.mask_blocked_moves:
+            parts["movable"] = spaces.Box(0, 1, (self.n_motion,), np.uint8)
         self.observation_space = spaces.Dict(parts)
         self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
         # the curriculum's levels pool every world's training paths: a path's id is its index after
@@ -240,13 +246,14 @@ class CadenceNavEnv(gym.Env):
             raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
                                f"{req.get('moves')} vs {backend.moves_key}); rerun scripts/make_paths.py")
         ranges = self._range_table(backend.motion) if self.nav.range_in_vec else None
+        movable = self._movable_table(backend.motion) if self.nav.mask_blocked_moves else None
         geometry = None
         if self.nav.map_in_obs:
             nav, cam = self.nav, self.cfg.camera
             geometry = MapGeometry(backend.n, backend.res, nav.policy_width_px, nav.policy_height_px, cam.hfov_deg,
                                    cam.depth_kind == "planar", nav.map_range_m, nav.map_cells, nav.map_visits,
                                    self.cfg.world.safety_margin_m)
-        return NavWorld(backend, Path(paths_dir), req, paths, ranges, map_geometry=geometry)
+        return NavWorld(backend, Path(paths_dir), req, paths, ranges, map_geometry=geometry, movable=movable)
 
     def use_world(self, k: int) -> None:
         """Make world ``k`` the current one: its backend, grid, motion and path sets."""
@@ -292,6 +299,18 @@ class CadenceNavEnv(gym.Env):
         share = np.minimum(motion.run, longest) / longest  # (4, n, n)
         per_heading = [np.stack([share[h], share[(h - 1) % 4], share[(h + 1) % 4]], axis=-1) for h in range(4)]
         return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()  # _unit, on arrays
+
+    @staticmethod
+    def _movable_table(motion) -> np.ndarray:
+        """(4, n, n, n_motion) uint8: 1 where the motion moves the drone from (heading, ix, iy) at
+        all: a rotation always, a move where the avoidance's free distance in its direction is at
+        least one cell."""
+        table = np.ones((4, motion.n, motion.n, len(motion.actions)), np.uint8)
+        for a, act in enumerate(motion.actions):
+            if motion.steps[a]:
+                for h in range(4):
+                    table[h, :, :, a] = motion.run[move_heading(h, act.kind)] >= 1
+        return table
 
     def _pose_vec(self, e: Episode) -> list[float]:
         """The 4 values: distance and bearing to the target, distance to the edge ahead, heading."""
@@ -366,6 +385,8 @@ class CadenceNavEnv(gym.Env):
         obs = {"depth": e.depth.copy(), "vec": e.vec.copy()}
         if e.map is not None:
             obs["map"] = e.map.crops(e.ix, e.iy, e.heading)
+        if self.world.movable is not None:
+            obs["movable"] = self.world.movable[e.heading, e.ix, e.iy].copy()
         return obs
 
     def optimal_actions(self) -> np.ndarray:
