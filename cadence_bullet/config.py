@@ -648,6 +648,9 @@ class WarmStartConfig:
     (the planner on the map as far as the drone has seen it, unseen cells free, replanned as it
     sees more: ``data.seen_map``; it flies its own demonstrations, about 2x A*'s length, and
     costs about 15 ms a labelled state on quick)."""
+    label_workers: int = 2
+    """Processes the seen-map expert flies its demonstrations (one world each) and labels DAgger's
+    flights over (the result is the same for any count)."""
     pretrain_epochs: int = 12
     """Epochs of cross-entropy pre-training of the Q-network on the demonstrations."""
     pretrain_learning_rate: float = 5e-4
@@ -667,6 +670,7 @@ class WarmStartConfig:
     def __post_init__(self) -> None:
         _check(min(self.demo_paths, self.pretrain_epochs, self.dagger_rounds, self.dagger_paths,
                    self.dagger_epochs) >= 0, "warm_start counts must be >= 0")
+        _check(self.label_workers >= 1, "warm_start.label_workers must be >= 1")
 
 
 @dataclass(frozen=True)

@@ -150,3 +150,45 @@ class SeenMapFlight:
         if ctg[s] <= 0:
             return np.zeros(self._table.shape[0], bool)
         return ctg[self._table[:, s]] == ctg[s] - 1
+
+
+_WORKER_MAP: SeenMap | None = None  # the seen map forked workers label on (set before the fork)
+
+
+def _label_flight(job: tuple) -> np.ndarray:
+    target, states = job
+    flight = _WORKER_MAP.flight(target)
+    out = []
+    for ix, iy, heading in states:
+        flight.observe(ix, iy, heading)
+        out.append(flight.optimal_motions(ix, iy, heading))
+    return np.array(out, bool).reshape(len(states), -1)
+
+
+def label_flights(seen_map: SeenMap, flights: list[tuple[tuple[int, int], list]], workers: int = 1) -> list:
+    """The seen-map expert's optimal motions along whole flights, as :meth:`SeenMapFlight.observe`
+    then :meth:`~SeenMapFlight.optimal_motions` at each state would give them.
+
+    Args:
+        flights: (target (tx, ty), [(ix, iy, heading), ...] the states in flight order) per flight.
+        workers: processes to share the flights out over (forked: numpy only; the result is the
+            same for any count).
+
+    Returns:
+        one (len(states), n_motion) bool array per flight, in order.
+    """
+    global _WORKER_MAP
+    if workers <= 1 or len(flights) < 2:
+        _WORKER_MAP = seen_map
+        try:
+            return [_label_flight(f) for f in flights]
+        finally:
+            _WORKER_MAP = None
+    import multiprocessing
+
+    _WORKER_MAP = seen_map
+    try:
+        with multiprocessing.get_context("fork").Pool(workers) as pool:
+            return pool.map(_label_flight, flights, chunksize=max(1, len(flights) // (8 * workers)))
+    finally:
+        _WORKER_MAP = None

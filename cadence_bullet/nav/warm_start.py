@@ -60,14 +60,34 @@ def per_world(env: CadenceNavEnv, n_paths: int, seed: int) -> list[tuple[int, in
     return [(w, n_paths // k + (w < n_paths % k), seed + 100_003 * w) for w in range(k)]
 
 
-def _in_each_world(env: CadenceNavEnv, n_paths: int, seed: int, collect) -> list:
-    """``collect(n, seed)`` in each of ``env``'s worlds in turn, with per_world's shares; the
-    parts in world order."""
-    parts = []
-    for world, n, world_seed in per_world(env, n_paths, seed):
-        env.use_world(world)
-        parts.append(collect(n, world_seed))
-    return parts
+_FORKED_JOB = None  # (env, collect) of the forked workers of _in_each_world (set before the fork)
+
+
+def _collect_in_world(share: tuple[int, int, int]):
+    env, collect = _FORKED_JOB
+    world, n, world_seed = share
+    env.use_world(world)
+    return collect(n, world_seed)
+
+
+def _in_each_world(env: CadenceNavEnv, n_paths: int, seed: int, collect, workers: int = 1) -> list:
+    """``collect(n, seed)`` in each of ``env``'s worlds, with per_world's shares; the parts in world
+    order. With ``workers`` > 1 the worlds are shared out over forked processes (for a ``collect``
+    that runs no torch: numpy is safe after a fork, torch's thread pool is not); each world's part
+    depends only on its seed, so the parts are the same for any count."""
+    global _FORKED_JOB
+    shares = per_world(env, n_paths, seed)
+    _FORKED_JOB = (env, collect)
+    try:
+        if workers > 1 and len(shares) > 1:
+            import multiprocessing
+
+            with multiprocessing.get_context("fork").Pool(min(workers, len(shares))) as pool:
+                return pool.map(_collect_in_world, shares, chunksize=1)
+        return [_collect_in_world(share) for share in shares]
+    finally:
+        _FORKED_JOB = None
+        env.use_world(shares[-1][0])  # where the loop in turn would leave it
 
 
 def _concatenated(parts: list[dict]) -> dict:
@@ -76,16 +96,17 @@ def _concatenated(parts: list[dict]) -> dict:
 
 
 def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_optimal: bool = True,
-                           split: str = "train", expert: str = "planner") -> Demonstrations:
+                           split: str = "train", expert: str = "planner", workers: int = 1) -> Demonstrations:
     """Replay ``n_paths`` paths of ``split`` (a seeded choice, shared out over the env's worlds) in
     ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
     the stored path. With ``expert`` "seen_map" the seen-map expert flies from each path's start
     to its target (a seeded choice among its optimal motions each step, up to the time limit), and
-    its optimal motions are the expert ones (``all_optimal`` is then moot)."""
+    its optimal motions are the expert ones (``all_optimal`` is then moot). ``workers``: processes
+    the worlds are shared out over (the same demonstrations for any count)."""
     if expert not in EXPERTS:
         raise ValueError(f"expert {expert!r} is not one of {EXPERTS}")
     parts = _in_each_world(env, n_paths, seed,
-                           lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split, expert))
+                           lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split, expert), workers)
     if len(parts) == 1:
         return parts[0]
     return Demonstrations(**{f: (_concatenated([getattr(p, f) for p in parts]) if f.endswith("obs") else
@@ -156,7 +177,7 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
 
 
 def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, batch: int = 64,
-                        expert: str = "planner") -> tuple[dict, np.ndarray]:
+                        expert: str = "planner", workers: int = 1) -> tuple[dict, np.ndarray]:
     """DAgger (Ross et al. 2011) with the planner as the expert: fly ``model`` (greedy) on
     ``n_paths`` train paths (a seeded choice) and label every state it visits with the optimal
     motions from there, so that pre-training also sees the states a learner drifts into. With
@@ -170,34 +191,39 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
-    parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch, expert))
+    parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch, expert, workers))
     if len(parts) == 1:
         return parts[0]
     return _concatenated([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
 
 
 def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: int,
-                    expert: str = "planner") -> tuple[dict, np.ndarray]:
-    """label_policy_states in the env's current world."""
+                    expert: str = "planner", workers: int = 1) -> tuple[dict, np.ndarray]:
+    """label_policy_states in the env's current world. The seen-map expert labels each flight
+    after it has flown (its labels depend only on the flight's states), over ``workers`` processes."""
+    from cadence_bullet.data.seen_map import label_flights
+
     paths = env.paths["train"]
     gen = np.random.default_rng(seed)
     idx = [int(k) for k in gen.permutation(len(paths))[:n_paths]]
     labelled: dict[int, list] = {i: [] for i in idx}
-    flights: dict[int, object] = {}  # path -> its seen-map flight (paths fly interleaved)
+    states: dict[int, list] = {i: [] for i in idx}
     n_rho = len(env.rhos) if env.mode == "adaptive" else 1
     for event, i, obs, *_ in fly_paths(env, model, "train", by_target(idx, paths.target), batch):
         if event == "act":
+            e = env.episode
             if expert == "seen_map":
-                e = env.episode
-                if i not in flights:
-                    flights[i] = env.seen_map.flight((e.tx, e.ty))
-                flight = flights[i]
-                flight.observe(e.ix, e.iy, e.heading)
-                optimal = np.tile(flight.optimal_motions(e.ix, e.iy, e.heading), n_rho)
+                states[i].append((e.ix, e.iy, e.heading))
+                labelled[i].append(obs)
             else:
                 optimal = env.optimal_actions()
-            if optimal.any():  # not at the goal (nor cut off from it)
-                labelled[i].append((obs, optimal))
+                if optimal.any():  # not at the goal (nor cut off from it)
+                    labelled[i].append((obs, optimal))
+    if expert == "seen_map":
+        targets = [tuple(int(v) for v in paths.target[i]) for i in idx]
+        labels = label_flights(env.seen_map, list(zip(targets, [states[i] for i in idx], strict=True)), workers)
+        for i, motions in zip(idx, labels, strict=True):
+            labelled[i] = [(o, np.tile(m, n_rho)) for o, m in zip(labelled[i], motions, strict=True) if m.any()]
     rows = [r for i in idx for r in labelled[i]]
     return {k: np.stack([r[0][k] for r in rows]) for k in env.observation_space.spaces}, np.stack(
         [r[1] for r in rows])
@@ -360,7 +386,8 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
         clock[0] = now
 
     started = clock[0]
-    demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal, expert=w.expert)
+    demos = collect_demonstrations(env, w.demo_paths, seed, w.demo_all_optimal, expert=w.expert,
+                                   workers=w.label_workers if w.expert == "seen_map" else 1)
     lap("demonstrations")
     acc = pretrain_q_network(model, demos.obs, demos.expert, w.pretrain_epochs, seed=seed,
                              learning_rate=w.pretrain_learning_rate)
@@ -368,7 +395,8 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
     pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
     obs, expert = [demos.obs], [demos.expert]  # the aggregated labels, in parts (no copy of the whole)
     for r in range(w.dagger_rounds):
-        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r, expert=w.expert)
+        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r, expert=w.expert,
+                                                    workers=w.label_workers)
         lap("dagger_flights")
         obs.append(more_obs)
         expert.append(more_expert)

@@ -282,3 +282,35 @@ def test_the_optimistic_planners_replan_only_when_their_plan_is_blocked(nav_data
         replans += plan.replans
     assert steps >= 100 and replans < 0.7 * steps, (replans, steps)
     assert optimal >= 0.9 * steps and same >= 0.75 * steps, (optimal, same, steps)
+
+
+def test_seen_map_labels_are_the_same_over_any_number_of_processes(nav_data):
+    """DAgger's seen-map labels are made after each flight, shared out over forked processes: the
+    same states and labels with one process as with two, and the labels those of a flight labelled
+    as it flies."""
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.warm_start import label_policy_states
+
+    env = _map_env(nav_data)
+    model = make_model(env, env.cfg, seed=0)
+    one = label_policy_states(env, model, 12, seed=3, expert="seen_map", workers=1)
+    two = label_policy_states(env, model, 12, seed=3, expert="seen_map", workers=2)
+    assert np.array_equal(one[1], two[1]) and len(one[1]) > 20
+    assert all(np.array_equal(one[0][k], two[0][k]) for k in one[0])
+    assert one[1].any(axis=1).all()  # only states with a way to the goal
+
+
+def test_seen_map_demonstrations_are_the_same_over_any_number_of_processes(two_worlds):
+    from cadence_bullet.nav.warm_start import collect_demonstrations
+
+    root, worlds, cfg = two_worlds
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})
+    env = CadenceNavEnv([root / "caches" / w.name for w in worlds], [w / "paths" for w in worlds], cfg,
+                        mode="ground_truth")
+    one = collect_demonstrations(env, 6, seed=2, expert="seen_map", workers=1)
+    two = collect_demonstrations(env, 6, seed=2, expert="seen_map", workers=2)
+    assert len(one) == len(two) > 10 and env.world_index == 1
+    for f in ("actions", "rewards", "dones", "expert", "returns"):
+        assert np.array_equal(getattr(one, f), getattr(two, f)), f
+    assert all(np.array_equal(one.obs[k], two.obs[k]) and np.array_equal(one.next_obs[k], two.next_obs[k])
+               for k in one.obs)
