@@ -453,6 +453,10 @@ class NavConfig:
     widths' price differences (0.04 a step between rho 1/2 and 1/8) were below what TD resolved."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
+    absolute_pose_in_vec: bool = True
+    """Keep in each step's vector the distance to the map's edge ahead and the heading (the
+    paper's); without them the vector holds the target's distance and bearing and what the
+    avoidance measured, nothing that says where on the map the drone is."""
     range_in_vec: bool = True
     """Add to each step's vector the free distance forward, right and left that the drone's
     avoidance measures (metres, up to the longest move), so that the policy knows which moves the
@@ -492,8 +496,9 @@ class NavConfig:
 
     @property
     def vec_per_step(self) -> int:
-        """Values of the pose vector per step: 4, plus 3 for the ranges, plus 2 for the last move."""
-        return 4 + 3 * self.range_in_vec + 2 * self.last_move_in_vec
+        """Values of the pose vector per step: 4 (2 without the absolute pose), plus 3 for the ranges,
+        plus 2 for the last move."""
+        return 2 + 2 * self.absolute_pose_in_vec + 3 * self.range_in_vec + 2 * self.last_move_in_vec
 
     def __post_init__(self) -> None:
         _check(self.tau >= 1, "nav.tau must be >= 1")

@@ -17,7 +17,8 @@ movable (n_motion,) uint8       with ``nav.mask_blocked_moves``: 1 for each moti
                                distance lets move the drone (rotations always), 0 for a blocked one
 vec    (v * tau,) float32      per step, newest first: distance to the target, bearing to the target
                                (world frame, or egocentric with straight ahead at 0.55 and the
-                               wrap-around behind), distance to the map edge ahead, heading; with
+                               wrap-around behind), distance to the map edge ahead, heading (these two with
+                               ``nav.absolute_pose_in_vec``); with
                                ``nav.range_in_vec`` the avoidance's free distance forward, right,
                                left (over the longest move); with ``nav.last_move_in_vec`` whether
                                the last move was stopped and the share of it that was flown; each
@@ -283,7 +284,7 @@ class CadenceNavEnv(gym.Env):
         """(nav.vec_per_step,) float32 of the module docstring: the pose part from the GPS/IMU
         reading of the drone's pose (exact where the pose sensor's noise is 0), the ranges and the
         last move from the drone's own avoidance."""
-        values = self._pose_vec(e)
+        values = self._pose_vec(e) if self.nav.absolute_pose_in_vec else self._pose_vec(e)[:2]
         if self.nav.range_in_vec:
             values += self._range_values[e.heading][e.ix][e.iy]
         if self.nav.last_move_in_vec:

@@ -314,3 +314,24 @@ def test_a_floored_width_is_priced_at_the_static_size_of_equal_work(env, nav_dat
     priced = env.backend.profile.cost(env.alpha, 0.125, spec.priced_size(0.125)).energy_mJ
     assert spec.priced_size(0.125) > env.alpha * 0.125
     assert step["energy_mJ"] == pytest.approx(priced) and priced > env.backend.profile.cost(env.alpha, 0.125).energy_mJ
+
+
+def test_without_the_absolute_pose_the_vector_keeps_the_target_and_the_ranges(nav_data):
+    """nav.absolute_pose_in_vec off drops the distance to the edge ahead and the heading from each
+    step's vector (what localises the drone on the map), and keeps everything else as it was."""
+    from cadence_bullet.config import apply_overrides
+
+    cache, paths, cfg = nav_data
+    full = CadenceNavEnv(cache, paths, cfg, mode="static")
+    relative = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"absolute_pose_in_vec": False}}),
+                             mode="static")
+    v = cfg.nav.vec_per_step
+    assert relative.observation_space["vec"].shape == ((v - 2) * cfg.nav.tau,)
+    a, _ = full.reset(options={"split": "val", "index": 3})
+    b, _ = relative.reset(options={"split": "val", "index": 3})
+    for _ in range(5):
+        per_step_a, per_step_b = a["vec"].reshape(cfg.nav.tau, v), b["vec"].reshape(cfg.nav.tau, v - 2)
+        assert np.array_equal(per_step_a[:, :2], per_step_b[:, :2]) and np.array_equal(per_step_a[:, 4:],
+                                                                                        per_step_b[:, 2:])
+        a, *_ = full.step(2)
+        b, *_ = relative.step(2)
