@@ -121,13 +121,18 @@ def test_baselines_run_on_every_path(nav_data):
 @pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
 def test_live_backend_gives_the_cached_observations(nav_data, mode):
     """Same episodes, same actions: the live backend (PyBullet drone and camera, the network in
-    the loop) and the cache give the same observations, rewards and infos on the tiny world.
+    the loop) and the cache give the same observations (the perceived map included), rewards and
+    infos on the tiny world.
 
-    The rendered depth is identical; the network's is within one level of the observation's uint8
-    depth on a few pixels: the cache predicts batches of 64 in worker processes, the live backend one
-    image, and oneDNN's convolutions sum in an order that follows the batch and the threads (the
-    tiny network's depth in cm: 15-32 of 147,456 values 1 cm apart between batch 64 and batch 1)."""
+    The rendered depth is identical, and so is the map built from it; the network's is within one
+    level of the observation's uint8 depth on a few pixels: the cache predicts batches of 64 in worker
+    processes, the live backend one image, and oneDNN's convolutions sum in an order that follows the
+    batch and the threads (the tiny network's depth in cm: 15-32 of 147,456 values 1 cm apart between
+    batch 64 and batch 1); the map built from it then differs in at most a few cells."""
+    from cadence_bullet.config import apply_overrides
+
     cache, paths, cfg = nav_data
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})
     cached = CadenceNavEnv(cache, paths, cfg, mode=mode)
     live = CadenceNavEnv(cache, paths, cfg, mode=mode, backend="live")
     assert live.backend.__class__.__name__ == "LiveBackend" and (mode == "ground_truth") == (live.backend.net is None)
@@ -141,6 +146,8 @@ def test_live_backend_gives_the_cached_observations(nav_data, mode):
                 if k == "depth" and mode != "ground_truth":
                     gap = np.abs(o1[k].astype(np.int16) - o2[k].astype(np.int16))
                     assert gap.max() <= 1 and np.mean(gap > 0) < 0.002, (index, steps, gap.max(), np.mean(gap > 0))
+                elif k == "map" and mode != "ground_truth":
+                    assert np.mean(o1[k] != o2[k]) < 0.01, (index, steps, np.mean(o1[k] != o2[k]))
                 else:
                     assert np.array_equal(o1[k], o2[k]), (index, steps, k)
             assert {k: i1[k] for k in i1} == {k: i2[k] for k in i2}

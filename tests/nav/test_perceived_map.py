@@ -117,29 +117,6 @@ def test_the_world_beyond_the_edge_is_occupied_in_the_crops():
     assert (crop[0, :3] == 255).all() and (crop[0, 3:] == 0).all()  # rows ahead of the drone: off the map
 
 
-@pytest.mark.slow
-def test_the_live_backend_builds_the_same_map(nav_data):
-    cache, paths, cfg = nav_data
-    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})
-    cached = CadenceNavEnv(cache, paths, cfg, mode="ground_truth")
-    live = CadenceNavEnv(cache, paths, cfg, mode="ground_truth", backend="live")
-    gen = np.random.default_rng(3)
-    steps = 0
-    for index in range(4):
-        o1, _ = cached.reset(options={"split": "val", "index": index})
-        o2, _ = live.reset(options={"split": "val", "index": index})
-        for _ in range(12):
-            assert np.array_equal(o1["map"], o2["map"]), (index, steps)
-            a = int(gen.integers(cached.action_space.n))
-            o1, _, te, tr, _ = cached.step(a)
-            o2, *_ = live.step(a)
-            steps += 1
-            if te or tr:
-                break
-    assert steps >= 20
-    live.backend.close()
-
-
 def test_the_env_with_the_map_passes_the_checkers(nav_data):
     import warnings
 
