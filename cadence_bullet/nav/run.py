@@ -32,7 +32,7 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
 
     record = {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
               "model_class": model_class(cfg).__name__, "mode": mode, "static_rho": static_rho,
-              "seed": seed, "preset": cfg.to_dict()}
+              "seed": seed, "preset": cfg.to_dict(), "observation": observation_spec(env.observation_space)}
     caches = [str(Path(w.backend.cache.folder).resolve()) for w in env.worlds]
     paths = [str(w.paths_dir.resolve()) for w in env.worlds]
     b = env.worlds[0].backend
@@ -42,6 +42,33 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
                 "inputs": {**inputs(env.worlds[0]), "predictions": predictions}}
     return {**record, "cache": caches, "paths": paths,
             "inputs": {"worlds": [inputs(w) for w in env.worlds], "predictions": predictions}}
+
+
+def observation_spec(space) -> dict[str, list]:
+    """{part: [shape, dtype]} of a Dict observation space (what a trained policy reads)."""
+    return {k: [list(v.shape), str(v.dtype)] for k, v in space.spaces.items()}
+
+
+def check_resumable(out: Path, record: dict) -> None:
+    """Refuse to resume the run in ``out`` with an observation other than the one it was trained
+    with (``record``: the new run's :func:`run_record`); a folder without a run passes.
+
+    Raises:
+        ConfigError: the observations differ (the message names the parts).
+    """
+    try:
+        old = json.loads((Path(out) / "config.json").read_text()).get("observation")
+    except (OSError, ValueError):
+        return
+    new = record["observation"]
+    if old is not None and old != new:
+        parts = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+        def shown(spec) -> str:
+            return "absent" if spec is None else f"{'x'.join(map(str, spec[0]))} {spec[1]}"
+
+        said = ", ".join(f"{k} {shown(old.get(k))} -> {shown(new.get(k))}" for k in parts)
+        raise ConfigError(f"{out}: trained with another observation ({said}); resume it with its own config "
+                          f"(the preset in its config.json) or train into a new --out")
 
 
 def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Preset, dict]:

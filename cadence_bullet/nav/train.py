@@ -37,7 +37,7 @@ from cadence_bullet.nav.algorithms import load_model, make_model
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
 from cadence_bullet.nav.env import CadenceNavEnv, training_envs
 from cadence_bullet.nav.evaluate import evaluate_policy
-from cadence_bullet.nav.run import run_record
+from cadence_bullet.nav.run import check_resumable, run_record
 from cadence_bullet.nav.warm_start import collect_demonstrations, warm_start
 
 
@@ -103,8 +103,9 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     env = vec.envs[0]  # the warm start's
     eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1,
                              backend=env.backends)
-    out.mkdir(parents=True, exist_ok=True)
     config = run_record(cfg, mode, static_rho, seed, env)
+    check_resumable(out, config)
+    out.mkdir(parents=True, exist_ok=True)
     if (out / "config.json").is_file():  # a resumed run keeps what its pre-training measured
         config["pretrain"] = json.loads((out / "config.json").read_text()).get("pretrain")
     atomic_write_json(out / "config.json", config)

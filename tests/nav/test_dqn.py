@@ -131,6 +131,14 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     assert r3["timesteps"] >= cfg.dqn.total_timesteps
     assert json.loads((early / "config.json").read_text())["pretrain"] == pre  # not pre-trained again
 
+    # resumed with another observation (the map added): one clear error, nothing written
+    from cadence_bullet.errors import ConfigError
+
+    before = {f.name: f.read_bytes() for f in early.iterdir() if f.is_file()}
+    with pytest.raises(ConfigError, match=r"another observation \(map absent -> 8x32x32 uint8\)"):
+        train_policy(cache, paths, early, apply_overrides(cfg, {"nav": {"map_in_obs": True}}), "adaptive", seed=0)
+    assert {f.name: f.read_bytes() for f in early.iterdir() if f.is_file()} == before
+
     from cadence_bullet.cli import main
 
     run = str(tmp_path / "run")
