@@ -369,7 +369,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         raise ConfigError("--paths needs --world (a run's own paths come from its config.json)")
     summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
-                           world=args.world, paths=args.paths, agreement=args.expert_agreement)
+                           world=args.world, paths=args.paths, agreement=args.expert_agreement,
+                           depth_rho=args.depth_rho, predictions=_predictions_name(args.predictions))
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -603,6 +604,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--paths", type=Path, default=None,
                      help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
                           "over the whole map)")
+    ev2.add_argument("--depth-rho", type=_finite, default=None,
+                     help="fly a ground-truth or static run on the depth network's estimate at this width (its "
+                          "map built from it): what each width is worth to a policy trained on one")
+    ev2.add_argument("--predictions", default=None,
+                     help="with --depth-rho: the network's model folder or 16-hex name (default: the run's, else "
+                          "the cache's latest)")
     ev2.set_defaults(func=cmd_evaluate)
 
     bl = sub.add_parser("baselines", help="random, greedy, A*, the seen-map expert and the planner on the "

@@ -99,19 +99,32 @@ def load_run(run_dir: str | Path, fallback: Preset | None = None) -> tuple[Prese
 
 
 def run_env(record: dict, cfg: Preset, backend: str = "cache", seed: int = 0, world: str | Path | None = None,
-            paths: str | Path | None = None):
+            paths: str | Path | None = None, depth_rho: float | None = None, predictions: str | None = None):
     """The env a run was trained and tested in: same caches, paths, mode, widths and predictions;
     with ``world`` (a world folder; ``paths`` its path set, default WORLD/paths) the same policy
-    inputs on that world instead (its cache at caches/WORLD)."""
+    inputs on that world instead (its cache at caches/WORLD). With ``depth_rho`` a run that flies
+    one width (ground truth or static) sees the depth network's estimate at that width instead, its
+    map built from it (``predictions``: the network's 16-hex name; None: the run's own, else the
+    cache's latest).
+
+    Raises:
+        ConfigError: ``depth_rho`` for an adaptive run (it chooses its own widths).
+    """
     from cadence_bullet import folders
     from cadence_bullet.nav.env import CadenceNavEnv
 
-    model = (record.get("inputs") or {}).get("predictions")
+    model = predictions or (record.get("inputs") or {}).get("predictions")
+    mode, static_rho = record["mode"], record["static_rho"]
+    if depth_rho is not None:
+        if mode == "adaptive":
+            raise ConfigError("--depth-rho is for a run of one width (ground_truth or static): an adaptive "
+                              "policy chooses its own")
+        mode, static_rho = "static", float(depth_rho)
     caches, path_sets = record["cache"], record["paths"]
     if world is not None:
-        caches, path_sets = check_world_inputs([world], record["mode"] == "ground_truth", model,
+        caches, path_sets = check_world_inputs([world], mode == "ground_truth", model,
                                                [paths or folders.paths(world)])
-    return CadenceNavEnv(caches, path_sets, cfg, mode=record["mode"], static_rho=record["static_rho"],
+    return CadenceNavEnv(caches, path_sets, cfg, mode=mode, static_rho=static_rho,
                          seed=seed, model=model, backend=backend)
 
 
@@ -167,7 +180,8 @@ CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last":
 
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
                  fallback: Preset | None = None, checkpoint: str = "best", world: str | Path | None = None,
-                 paths: str | Path | None = None, agreement: bool = False) -> dict:
+                 paths: str | Path | None = None, agreement: bool = False, depth_rho: float | None = None,
+                 predictions: str | None = None) -> dict:
     """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
     where there is none) on ``split`` in the run's own env, or on ``world`` (a world of the same
     preset, ``paths`` its path set: a world the policy never saw); writes ``eval_SPLIT.json``
@@ -178,7 +192,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     ``agreement`` ("planner" or "seen_map", the expert; None: not measured) the summary adds
     ``expert_agreement``: the share of the states along that expert's flights of the split where
     the policy's greedy motion is one of its optimal ones (``nav.warm_start.expert_agreement``;
-    ``seen_map_agreement`` for the seen-map expert)."""
+    ``seen_map_agreement`` for the seen-map expert). With ``depth_rho`` a ground-truth or static run
+    flies on the network's depth at that width (:func:`run_env`; ``_rho-R`` in the file name)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -189,7 +204,7 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     cfg, record = load_run(run, fallback)
     if world is not None and backend != "cache":
         raise ConfigError("evaluating on another world uses the cache backend")
-    env = run_env(record, cfg, backend=backend, world=world, paths=paths)
+    env = run_env(record, cfg, backend=backend, world=world, paths=paths, depth_rho=depth_rho, predictions=predictions)
     name = CHECKPOINTS[checkpoint]
     if checkpoint == "best" and not (run / name).is_file():
         name = CHECKPOINTS["last"]
@@ -204,7 +219,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
         key = "expert_agreement" if agreement == "planner" else f"{agreement}_agreement"
         summary[key] = expert_agreement(model, env, split, expert=agreement)
     if backend == "live":
-        _, on_cache = evaluate_policy(model, run_env(record, cfg), split, n_paths)
+        _, on_cache = evaluate_policy(model, run_env(record, cfg, depth_rho=depth_rho, predictions=predictions),
+                                      split, n_paths)
         same = [a["actions"] == b["actions"] for a, b in zip(records, on_cache, strict=True)]
         summary["same_actions_as_cache"] = float(np.mean(same))
         summary["success_rate_on_cache"] = float(np.mean([r["success"] for r in on_cache]))
@@ -214,5 +230,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
         suffix += f"_on_{Path(world).name}" + ("" if paths is None or Path(paths).name == "paths"
                                                else f"_{Path(paths).name}")
         summary["world"] = str(world)
+    if depth_rho is not None:
+        suffix += f"_rho-{depth_rho:g}"
+        summary["depth_rho"], summary["predictions"] = float(depth_rho), env.worlds[0].backend.model_sha
     atomic_write_json(run / f"eval_{split}{suffix}.json", {"summary": summary, "paths": records})
     return summary

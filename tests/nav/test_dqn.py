@@ -430,6 +430,8 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 2
     assert "no pretrained.zip (the warm_start model)" in capsys.readouterr().err
     (tmp_path / "kept.zip").rename(run / "pretrained.zip")
+    assert main(["evaluate", "--run", str(run), "--depth-rho", "0.5"]) == 2  # adaptive: it picks its widths
+    assert "chooses its own" in capsys.readouterr().err
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
@@ -751,3 +753,32 @@ def test_seen_map_demonstrations_and_dagger_labels_follow_the_seen_map_expert(na
     states = collect_demonstrations(env, len(env.paths["test"]), seed=0, split="test", expert="seen_map")
     actions, _ = model.predict(states.obs, deterministic=True)
     assert share == pytest.approx(float(np.mean(states.expert[np.arange(len(states)), actions])), abs=1e-12)
+
+
+@pytest.mark.slow
+def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_path, capsys):
+    """--depth-rho flies a policy trained on the rendered depth on the network's estimate at one
+    width, its map built from that estimate; a width the cache has no predictions of, and an
+    adaptive run, are one line each, exit 2, nothing written."""
+    import json
+
+    from cadence_bullet.cli import main
+
+    cache, paths, cfg = nav_data
+    run = tmp_path / "run"
+    (tmp_path / "map.yaml").write_text("nav:\n  map_in_obs: true\n")
+    assert main(["train", "--preset", "tiny", "--config", str(tmp_path / "map.yaml"), "--world", str(tmp_path),
+                 "--cache", str(cache), "--paths", str(paths), "--mode", "ground_truth", "--timesteps", "200",
+                 "--out", str(run), "--quiet", "--threads", "1"]) == 0
+    own = json.loads((run / "test.json").read_text())["paths"]
+    assert main(["evaluate", "--run", str(run), "--depth-rho", "0.5"]) == 0
+    swapped = json.loads((run / "eval_test_rho-0.5.json").read_text())
+    assert swapped["summary"]["depth_rho"] == 0.5 and len(swapped["summary"]["predictions"]) == 16
+    assert len(swapped["paths"]) == len(own) and {r for p in swapped["paths"] for r in p["rhos"]} == {0.5}
+    assert swapped["summary"]["mean_energy_mJ"] > 0  # the network now runs every step
+    before = sorted(f.name for f in run.iterdir())
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--depth-rho", "0.3"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "0.3" in err, err
+    assert sorted(f.name for f in run.iterdir()) == before
