@@ -368,9 +368,23 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         from cadence_bullet.errors import ConfigError
 
         raise ConfigError("--paths needs --world (a run's own paths come from its config.json)")
+    if args.width_context and (args.world or args.depth_rho is not None or args.backend != "cache"
+                               or args.checkpoint != "best"):
+        from cadence_bullet.errors import ConfigError
+
+        raise ConfigError("--width-context replays the run's own flights: no --world, --depth-rho, --backend or "
+                          "--checkpoint with it")
     summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
                            world=args.world, paths=args.paths, agreement=args.expert_agreement,
                            depth_rho=args.depth_rho, predictions=_predictions_name(args.predictions))
+    if args.width_context:
+        from cadence_bullet.analysis.width_context import width_context
+        from cadence_bullet.fsutil import atomic_write_json
+
+        context = width_context(args.run, args.split, flights_file=args.run / f"eval_{args.split}.json")
+        atomic_write_json(args.run / f"width_context_{args.split}.json", context)
+        summary["width_context"] = {"correlation": context["correlation"],
+                                    "wrote": str(args.run / f"width_context_{args.split}.json")}
     print(json.dumps(summary, indent=1))
     return 0
 
@@ -610,6 +624,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--predictions", default=None,
                      help="with --depth-rho: the network's model folder or 16-hex name (default: the run's, else "
                           "the cache's latest)")
+    ev2.add_argument("--width-context", action="store_true",
+                     help="also relate each step's width to its context (the share of the next view its map "
+                          "does not know yet, the target's distance, the clutter around): "
+                          "RUN/width_context_SPLIT.json")
     ev2.set_defaults(func=cmd_evaluate)
 
     bl = sub.add_parser("baselines", help="random, greedy, A*, the seen-map expert and the planner on the "

@@ -124,6 +124,12 @@ class MapGeometry:
             self._flat[side] = self._ray_offsets[:, 0] * side + self._ray_offsets[:, 1]
         return self._flat[side]
 
+    def view_cells(self, heading: int) -> np.ndarray:
+        """(k, 2) int64 offsets (dx, dy) from the drone's cell of the cells its horizon rays cross
+        within the range facing ``heading``, each cell once (what the next frame can map)."""
+        inside = np.isfinite(self._cell_t[heading]) & (self._cell_t[heading] > 0)
+        return np.unique(self._ray_offsets[heading][:, inside].T, axis=0)
+
     @property
     def clearance_cells(self) -> float:
         return self.clearance_m / self.res_m

@@ -782,3 +782,36 @@ def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_pat
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "0.3" in err, err
     assert sorted(f.name for f in run.iterdir()) == before
+
+
+@pytest.mark.slow
+def test_width_context_replays_an_adaptive_map_policys_flights(nav_data, tmp_path, capsys):
+    """cadence evaluate --width-context replays the evaluated flights and bins every step's width by
+    its context; a flight that no longer replays as recorded is one clear error."""
+    import json
+
+    from cadence_bullet.analysis.width_context import width_context
+    from cadence_bullet.cli import main
+    from cadence_bullet.errors import DatasetError
+
+    cache, paths, cfg = nav_data
+    run = tmp_path / "run"
+    (tmp_path / "map.yaml").write_text("nav:\n  map_in_obs: true\n")
+    assert main(["train", "--preset", "tiny", "--config", str(tmp_path / "map.yaml"), "--world", str(tmp_path),
+                 "--cache", str(cache), "--paths", str(paths), "--mode", "adaptive", "--timesteps", "200",
+                 "--out", str(run), "--quiet", "--threads", "1"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--run", str(run), "--split", "val", "--width-context"]) == 0
+    flights = json.loads((run / "eval_val.json").read_text())["paths"]
+    context = json.loads((run / "width_context_val.json").read_text())
+    assert context["paths"] == len(flights) and context["steps"] == sum(len(f["actions"]) for f in flights)
+    for measure, bins in context["bins"].items():
+        assert sum(b["steps"] for b in bins) == context["steps"], measure
+        assert all(0 <= b["full_width"] <= 1 and 0 <= b["zero_width"] <= 1 for b in bins)
+    assert all(0 <= b["from"] <= b["to"] <= 1 for b in context["bins"]["unknown_ahead"])
+    rhos = [r for f in flights for r in f["rhos"][1:len(f["actions"]) + 1]]
+    assert context["mean_rho"] == pytest.approx(sum(rhos) / len(rhos), abs=1e-3)  # rounded to 3 places
+    flights[0]["trajectory"][1] = [-1.0, -1.0]
+    (tmp_path / "bad.json").write_text(json.dumps({"paths": flights}))
+    with pytest.raises(DatasetError, match="leaves its recorded trajectory at step 0"):
+        width_context(run, "val", flights_file=tmp_path / "bad.json")
