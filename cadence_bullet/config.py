@@ -483,6 +483,11 @@ class NavConfig:
     map_bumps: bool = True
     """A move the avoidance stopped short marks the cell it could not enter occupied (what the
     distance sensor measured), so that the map learns the obstacles the depth maps missed."""
+    map_occupancy: Literal["sticky", "evidence"] = "sticky"
+    """How the map combines frames (``nav.perceived_map.OCCUPANCY_RULES``): 'sticky', a cell hit
+    once stays occupied; 'evidence', a cell is occupied while the frames that hit it outnumber
+    those whose rays passed it (for the network's estimates, whose errors put obstacles in open
+    space)."""
 
     shaping_per_action: float = 0.0
     """Potential-based shaping in training episodes: Phi = -this x the planner's actions to the goal,
@@ -510,6 +515,8 @@ class NavConfig:
         _check(8 <= self.map_cells <= 128 and self.map_cells % 2 == 0,
                f"nav.map_cells must be even and in [8, 128], got {self.map_cells}")
         _check(0 < self.map_range_m <= 255, f"nav.map_range_m must be in (0, 255] metres, got {self.map_range_m}")
+        _check(self.map_occupancy in ("sticky", "evidence"),
+               f"nav.map_occupancy {self.map_occupancy!r} is not sticky or evidence")
         _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
             self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 

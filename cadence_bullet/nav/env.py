@@ -253,7 +253,7 @@ class CadenceNavEnv(gym.Env):
             nav, cam = self.nav, self.cfg.camera
             geometry = MapGeometry(backend.n, backend.res, nav.policy_width_px, nav.policy_height_px, cam.hfov_deg,
                                    cam.depth_kind == "planar", nav.map_range_m, nav.map_cells, nav.map_visits,
-                                   self.cfg.world.safety_margin_m)
+                                   self.cfg.world.safety_margin_m, nav.map_occupancy)
         return NavWorld(backend, Path(paths_dir), req, paths, ranges, map_geometry=geometry, movable=movable)
 
     def use_world(self, k: int) -> None:

@@ -4,8 +4,10 @@ Each step the depth map the policy perceived (ground truth in ``ground_truth`` m
 estimate at the width the policy chose otherwise, nothing at width 0) is projected into a top-down
 grid of the episode, one cell per flight-grid cell: along each image column's ray at the horizon,
 the cells before the depth it reads are free and the cell at that depth is occupied; the rest
-stays unknown. An occupied cell stays occupied (later frames only free unknown cells), so that a
-wall seen once is not erased by a ray that grazes its corner. The cells the drone has stood in are
+stays unknown. By default an occupied cell stays occupied (later frames only free unknown cells),
+so that a wall seen once is not erased by a ray that grazes its corner; with the network's
+estimates, whose errors put obstacles where there are none, the frames can instead vote
+(``OCCUPANCY_RULES``). The cells the drone has stood in are
 counted (a blocked move counts its cell again: the memory changes when the drone is stuck), and
 the target is marked.
 
@@ -33,13 +35,19 @@ from cadence_bullet.world.motion import HEADING_STEP
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
 """Cell states of :attr:`PerceivedMap.state`."""
 SAMPLES_PER_CELL = 3
+"""Ray-march points per cell length along each column's ray (a ray cannot skip a cell corner by more)."""
 SUPPORT_TOLERANCE = 0.1
 """Neighbouring columns read the same surface where their depths differ by at most this share (or
 one cell)."""
 CENTRAL_HALF_WIDTH = 0.3
 """A ray's sample frees its cell only within this of the cell's centre on both axes, cells: a ray
 that grazes a corner says little of whether the drone fits through the cell."""
-"""Ray-march points per cell length along each column's ray (a ray cannot skip a cell corner by more)."""
+OCCUPANCY_RULES = ("sticky", "evidence")
+"""How frames combine (``nav.map_occupancy``): 'sticky', a cell hit once stays occupied and later
+frames free only unknown cells (right for the rendered depth, which never hits a free cell);
+'evidence', each cell counts the frames that hit it and the frames whose rays passed it, and is
+occupied while the hits outnumber the passes (an estimate's phantom obstacle is erased by the
+next frames that see through it). A cell a blocked move could not enter stays occupied in both."""
 
 
 def horizon_rows(height_px: int) -> slice:
@@ -76,8 +84,12 @@ class MapGeometry:
     visits: bool
     clearance_m: float = 0.0
     """A point hit marks every cell within this of it occupied (the world's safety margin), metres."""
+    occupancy: str = "sticky"
+    """How frames combine, one of ``OCCUPANCY_RULES``."""
 
     def __post_init__(self) -> None:
+        if self.occupancy not in OCCUPANCY_RULES:
+            raise ValueError(f"occupancy {self.occupancy!r} is not one of {OCCUPANCY_RULES}")
         c = np.arange(self.width_px)
         # column c's ray: straight ahead at the image centre, the left columns counter-clockwise
         u = (c + 0.5) / self.width_px * 2.0 - 1.0
@@ -191,6 +203,15 @@ class PerceivedMap:
         self.state[p:p + g.n, p:p + g.n] = UNKNOWN
         self.visits = np.zeros((side, side), np.uint8)
         """Steps spent in each cell (saturating at 255), laid out as ``state``."""
+        if g.occupancy == "evidence":
+            self.hits = np.zeros(side * side, np.uint8)
+            """Frames that hit each cell (flat, laid out as ``state``; saturating at 255)."""
+            self.passes = np.zeros(side * side, np.uint8)
+            """Frames whose rays passed each cell without hitting it (saturating at 255)."""
+            self.bumped = np.zeros(side * side, bool)
+            """Cells a blocked move could not enter (occupied whatever the frames say)."""
+            self.inside = (self.state == UNKNOWN).reshape(-1)
+            """The world's cells (the border beyond its edge stays occupied)."""
         self.layers = np.zeros((side, side, g.channels), np.uint8)
         """(side, side, channels) uint8 the crops' channels of every cell (module docstring)."""
         self.layers[..., 0] = 255 * (self.state == OCCUPIED)
@@ -228,11 +249,8 @@ class PerceivedMap:
         # the rays never leave the padded arrays (pad >= range); beyond the map's edge the border is
         # occupied and only unknown cells are freed, so a ray frees nothing past the edge
         idx = (p + ix) * side + (p + iy) + g._flat_offsets(side)[heading][seen]
-        state, layers = self.state.reshape(-1), self.layers.reshape(side * side, -1)
-        idx = idx[state[idx] == UNKNOWN]
-        state[idx] = FREE
-        layers[idx, 1] = 255
         hit = np.isfinite(d)  # nan (unsupported) and inf (nothing within range) mark nothing
+        cells = np.zeros(0, np.int64)
         if hit.any():
             cos, sin = g._cos_sin[heading]
             px, py = 0.5 + cos[hit] * d[hit], 0.5 + sin[hit] * d[hit]
@@ -241,18 +259,46 @@ class PerceivedMap:
             cells = np.concatenate([(p + ix + np.floor(px + ox).astype(np.int64)) * side
                                     + (p + iy + np.floor(py + oy).astype(np.int64))
                                     for ox, oy in ((-m, -m), (-m, m), (m, -m), (m, m))])
+        if g.occupancy == "evidence":
+            self._vote(idx, cells)
+            return
+        state, layers = self.state.reshape(-1), self.layers.reshape(side * side, -1)
+        idx = idx[state[idx] == UNKNOWN]
+        state[idx] = FREE
+        layers[idx, 1] = 255
+        if len(cells):
             self._occupy(cells)
 
-    def _occupy(self, cells: np.ndarray) -> None:
-        """Mark cells (flat indices into the padded arrays) occupied."""
+    def _vote(self, passed: np.ndarray, hit: np.ndarray) -> None:
+        """One frame's evidence ('evidence' rule): each cell in ``hit`` (flat indices) one more hit,
+        each other cell in ``passed`` one more pass, then the states of the cells it touched."""
+        hit = np.unique(hit)
+        hit = hit[self.inside[hit]]
+        passed = np.setdiff1d(passed, hit)
+        passed = passed[self.inside[passed]]
+        for counts, cells in ((self.hits, hit), (self.passes, passed)):
+            counts[cells] = np.minimum(counts[cells].astype(np.int16) + 1, 255).astype(np.uint8)
+        touched = np.concatenate([hit, passed])
+        occupied = self.bumped[touched] | (self.hits[touched] > self.passes[touched])
+        state, layers = self.state.reshape(-1), self.layers.reshape(self.side * self.side, -1)
+        state[touched] = np.where(occupied, OCCUPIED, FREE)
+        layers[touched, 0] = 255 * occupied
+        layers[touched, 1] = 255 * ~occupied
+
+    def _occupy(self, cells: np.ndarray, bump: bool = False) -> None:
+        """Mark cells (flat indices into the padded arrays) occupied (``bump``: for good, whatever
+        the frames say under the 'evidence' rule)."""
+        if bump and self.geometry.occupancy == "evidence":
+            self.bumped[cells] = True
         self.state.reshape(-1)[cells] = OCCUPIED
         layers = self.layers.reshape(self.side * self.side, -1)
         layers[cells, 0], layers[cells, 1] = 255, 0
 
     def occupy(self, ix, iy) -> None:
-        """Mark the world's cells (ix, iy) (ints or int arrays) occupied, as a hit there would."""
+        """Mark the world's cells (ix, iy) (ints or int arrays) occupied for good: what a blocked
+        move measured of the cell it could not enter."""
         p = self.geometry.pad
-        self._occupy((p + np.asarray(ix, np.int64)) * self.side + (p + np.asarray(iy, np.int64)))
+        self._occupy((p + np.asarray(ix, np.int64)) * self.side + (p + np.asarray(iy, np.int64)), bump=True)
 
     def visit(self, ix: int, iy: int) -> None:
         """The drone stands in cell (ix, iy) for a step."""

@@ -755,6 +755,19 @@ def test_seen_map_demonstrations_and_dagger_labels_follow_the_seen_map_expert(na
     assert share == pytest.approx(float(np.mean(states.expert[np.arange(len(states)), actions])), abs=1e-12)
 
 
+def _train_tiny_map_run(nav_data, tmp_path, mode: str):
+    """A 200-step tiny run with the perceived map, trained through the CLI: its folder."""
+    from cadence_bullet.cli import main
+
+    cache, paths, _ = nav_data
+    run = tmp_path / "run"
+    (tmp_path / "map.yaml").write_text("nav:\n  map_in_obs: true\n")
+    assert main(["train", "--preset", "tiny", "--config", str(tmp_path / "map.yaml"), "--world", str(tmp_path),
+                 "--cache", str(cache), "--paths", str(paths), "--mode", mode, "--timesteps", "200",
+                 "--out", str(run), "--quiet", "--threads", "1"]) == 0
+    return run
+
+
 @pytest.mark.slow
 def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_path, capsys):
     """--depth-rho flies a policy trained on the rendered depth on the network's estimate at one
@@ -764,12 +777,7 @@ def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_pat
 
     from cadence_bullet.cli import main
 
-    cache, paths, cfg = nav_data
-    run = tmp_path / "run"
-    (tmp_path / "map.yaml").write_text("nav:\n  map_in_obs: true\n")
-    assert main(["train", "--preset", "tiny", "--config", str(tmp_path / "map.yaml"), "--world", str(tmp_path),
-                 "--cache", str(cache), "--paths", str(paths), "--mode", "ground_truth", "--timesteps", "200",
-                 "--out", str(run), "--quiet", "--threads", "1"]) == 0
+    run = _train_tiny_map_run(nav_data, tmp_path, "ground_truth")
     own = json.loads((run / "test.json").read_text())["paths"]
     assert main(["evaluate", "--run", str(run), "--depth-rho", "0.5"]) == 0
     swapped = json.loads((run / "eval_test_rho-0.5.json").read_text())
@@ -794,12 +802,7 @@ def test_width_context_replays_an_adaptive_map_policys_flights(nav_data, tmp_pat
     from cadence_bullet.cli import main
     from cadence_bullet.errors import DatasetError
 
-    cache, paths, cfg = nav_data
-    run = tmp_path / "run"
-    (tmp_path / "map.yaml").write_text("nav:\n  map_in_obs: true\n")
-    assert main(["train", "--preset", "tiny", "--config", str(tmp_path / "map.yaml"), "--world", str(tmp_path),
-                 "--cache", str(cache), "--paths", str(paths), "--mode", "adaptive", "--timesteps", "200",
-                 "--out", str(run), "--quiet", "--threads", "1"]) == 0
+    run = _train_tiny_map_run(nav_data, tmp_path, "adaptive")
     capsys.readouterr()
     assert main(["evaluate", "--run", str(run), "--split", "val", "--width-context"]) == 0
     flights = json.loads((run / "eval_val.json").read_text())["paths"]

@@ -57,8 +57,9 @@ def test_the_map_from_true_depth_agrees_with_the_true_occupancy(nav_data):
     assert wrong_occupied / occupied_cells < 0.05, wrong_occupied / occupied_cells
 
 
-def test_the_map_built_step_by_step_equals_the_map_built_from_the_whole_flight(nav_data):
-    env = _map_env(nav_data)
+@pytest.mark.parametrize("rule", ["sticky", "evidence"])
+def test_the_map_built_step_by_step_equals_the_map_built_from_the_whole_flight(nav_data, rule):
+    env = _map_env(nav_data, map_occupancy=rule)
     for index in range(3):
         obs, frames = _fly(env, index, 30, seed=10 + index)
         m = env.episode.map
@@ -109,6 +110,44 @@ def test_the_crops_are_in_the_heading_frame():
     assert crop[7].sum() == 255
 
 
+
+def _wall(depth_m: int, width_px: int = 64, height_px: int = 36) -> np.ndarray:
+    """A depth map that reads depth_m metres in every pixel (a wall across the whole view), uint8."""
+    return np.full((height_px, width_px), depth_m, np.uint8)
+
+
+@pytest.mark.parametrize("rule", ["sticky", "evidence"])
+def test_a_phantom_wall_is_erased_by_frames_that_see_through_it_only_under_evidence(rule):
+    """A frame reads a wall 10 m ahead where two later frames see 40 m: sticky keeps the wall it
+    saw once (right for the rendered depth), evidence lets the later frames outvote it; a cell a
+    blocked move could not enter stays occupied under both."""
+    g = MapGeometry(n=40, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=True, range_m=64.0,
+                    crop_cells=8, visits=False, occupancy=rule)
+    m = PerceivedMap(g, target=(39, 20))
+    m.observe(5, 20, 0, _wall(10))
+    phantom = 5 + 5  # 10 m (5 cells) straight ahead
+    assert m.world_state()[phantom, 20] == OCCUPIED
+    m.occupy(6, 20)  # a bump in the cell ahead
+    for _ in range(2):
+        m.observe(5, 20, 0, _wall(40))
+    state = m.world_state()
+    assert state[6, 20] == OCCUPIED
+    assert state[5 + 20, 20] == OCCUPIED  # the far wall, seen twice and passed never
+    assert state[phantom, 20] == (OCCUPIED if rule == "sticky" else FREE)
+    if rule == "evidence":
+        assert m.hits.reshape(m.state.shape)[g.pad + phantom, g.pad + 20] == 1
+        assert m.passes.reshape(m.state.shape)[g.pad + phantom, g.pad + 20] == 2
+        # the layers follow the states cell by cell
+        assert (m.layers[..., 0] == 255 * (m.state == OCCUPIED)).all()
+        assert (m.layers[..., 1] == 255 * (m.state == FREE)).all()
+
+
+def test_the_occupancy_rule_is_checked():
+    with pytest.raises(ValueError, match="occupancy 'vote'"):
+        MapGeometry(n=20, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=True, range_m=64.0,
+                    crop_cells=8, visits=False, occupancy="vote")
+
+
 def test_the_world_beyond_the_edge_is_occupied_in_the_crops():
     g = MapGeometry(n=20, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=False, range_m=64.0,
                     crop_cells=8, visits=False)
@@ -129,7 +168,8 @@ def test_the_env_with_the_map_passes_the_checkers(nav_data):
         check_env(env, skip_render_check=True)
 
 
-@pytest.mark.parametrize("nav", [{"map_cells": 31}, {"map_cells": 4}, {"map_range_m": 0.0}, {"map_range_m": 300.0}])
+@pytest.mark.parametrize("nav", [{"map_cells": 31}, {"map_cells": 4}, {"map_range_m": 0.0}, {"map_range_m": 300.0},
+                                 {"map_occupancy": "vote"}])
 def test_map_settings_out_of_range_are_refused(tiny_cfg, nav):
     with pytest.raises(ConfigError, match="nav.map_"):
         apply_overrides(tiny_cfg, {"nav": nav})
