@@ -410,7 +410,7 @@ def cmd_baselines(args: argparse.Namespace) -> int:
     if args.world is None:
         raise ConfigError("baselines needs --world (or nav.world_seeds)")
     cache, paths = _nav_inputs(args)
-    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})  # map_plan flies on the perceived map
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})  # the map baselines fly on the perceived map
     env = CadenceNavEnv(cache, paths, cfg, mode=args.mode, static_rho=args.static_rho,
                         model=_predictions_name(args.predictions))
     summaries = evaluate_baselines(env, args.split, names, args.n_paths)
@@ -646,8 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
     bl.add_argument("--predictions", default=None, help="the depth network's model folder or 16-hex name")
     bl.add_argument("--split", choices=("val", "test"), default="test")
     bl.add_argument("--n-paths", type=_count, default=None, help="an even spread of this many paths")
-    bl.add_argument("--baselines", default=",".join(("random", "greedy", "astar", "seen_map", "map_plan")),
-                    help="comma-separated, of random, greedy, astar, seen_map, map_plan")
+    bl.add_argument("--baselines", default="random,greedy,astar,seen_map,map_plan,map_route",
+                    help="comma-separated, of random, greedy, astar, seen_map, map_plan, map_route")
     bl.add_argument("--out", type=Path, required=True, help="a new JSON file")
     bl.set_defaults(func=cmd_baselines)
     return parser

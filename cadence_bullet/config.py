@@ -489,6 +489,11 @@ class NavConfig:
     those whose rays passed it (for the network's estimates, whose errors put obstacles in open
     space)."""
 
+    map_plan_in_obs: bool = False
+    """Add ``plan`` to the observation (with ``nav.map_in_obs``): which motions start the shortest
+    route to the goal on the optimistic perceived map (``nav.map_planner.PerceivedRoute``), a
+    planner's hint that reads only what the drone perceived."""
+
     shaping_per_action: float = 0.0
     """Potential-based shaping in training episodes: Phi = -this x the planner's actions to the goal,
     the reward gains gamma Phi(s') - Phi(s) (Ng et al. 1999; the optimal policy is unchanged, the
@@ -517,6 +522,8 @@ class NavConfig:
         _check(0 < self.map_range_m <= 255, f"nav.map_range_m must be in (0, 255] metres, got {self.map_range_m}")
         _check(self.map_occupancy in ("sticky", "evidence"),
                f"nav.map_occupancy {self.map_occupancy!r} is not sticky or evidence")
+        _check(self.map_in_obs or not self.map_plan_in_obs,
+               "nav.map_plan_in_obs needs nav.map_in_obs (the route is planned on the perceived map)")
         _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
             self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 

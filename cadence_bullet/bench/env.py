@@ -90,12 +90,15 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     out = {}
     with_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True))
     without_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=False))
+    with_route = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True, map_plan_in_obs=True))
     for mode in ("adaptive", "ground_truth"):
         env = CadenceNavEnv(cache, paths, without_map, mode=mode, seed=0)
         # the warm-up builds every chunk's policy-resolution maps once
         out[f"env_steps_per_s_{mode}"] = _random_steps_per_s(env, 3.0, warm_up=20000)
         env = CadenceNavEnv(cache, paths, with_map, mode=mode, seed=0)
         out[f"env_steps_per_s_{mode}_map"] = _random_steps_per_s(env, 3.0, warm_up=20000)
+        env = CadenceNavEnv(cache, paths, with_route, mode=mode, seed=0)
+        out[f"env_steps_per_s_{mode}_route"] = _random_steps_per_s(env, 3.0, warm_up=20000)
     live = CadenceNavEnv(cache, paths, cfg, mode="adaptive", seed=0, backend="live")
     out["live_env_steps_per_s"] = _random_steps_per_s(live, 5.0, warm_up=20)
     live.backend.close()
@@ -103,13 +106,14 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     # training throughput: the set-up before the fast defaults (the baseline) and the quick defaults
     # without and with the perceived map in the observation, same process
     for suffix, c, d in (("_baseline", without_map, BASELINE_DQN), ("_no_map", without_map, cfg.dqn),
-                         ("_map", with_map, cfg.dqn)):
+                         ("_map", with_map, cfg.dqn), ("_route", with_route, cfg.dqn)):
         steps_per_s, model = _train_steps_per_s(c, d, cache, paths)
         out[f"train_env_steps_per_s{suffix}"], out[f"replay_ratio{suffix}"] = steps_per_s, d.replay_ratio
         if c.nav.map_in_obs == cfg.nav.map_in_obs and d is cfg.dqn:  # the quick defaults
             out["train_env_steps_per_s"], out["replay_ratio"], default_model = steps_per_s, d.replay_ratio, model
     model = default_model
     out["train_map_cost"] = round(out["train_env_steps_per_s_no_map"] / out["train_env_steps_per_s_map"], 2)
+    out["train_route_cost"] = round(out["train_env_steps_per_s_no_map"] / out["train_env_steps_per_s_route"], 2)
     out["train_speedup"] = round(out["train_env_steps_per_s"] / out["train_env_steps_per_s_baseline"], 2)
     # evaluation: 200 test paths one at a time, then 64 at a time (one forward pass per step)
     from cadence_bullet.nav.evaluate import evaluate_policy
@@ -127,7 +131,9 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
         f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
     log(f"with the perceived map in the observation: {out['env_steps_per_s_adaptive_map']:.0f} steps/s adaptive, "
-        f"{out['env_steps_per_s_ground_truth_map']:.0f} ground truth")
+        f"{out['env_steps_per_s_ground_truth_map']:.0f} ground truth; with the map and its route "
+        f"{out['env_steps_per_s_adaptive_route']:.0f} adaptive, {out['env_steps_per_s_ground_truth_route']:.0f} "
+        "ground truth")
     log(f"live env (PyBullet drone and camera, depth network in the loop): {out['live_env_steps_per_s']:.0f} "
         f"steps/s; the cache is {out['env_steps_per_s'] / out['live_env_steps_per_s']:.0f}x faster")
     log(f"double DQN training: {out['train_env_steps_per_s_baseline']:.0f} env steps/s with one env, batch 32 "
@@ -135,7 +141,8 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
         f"{out['train_env_steps_per_s']:.0f} with the quick defaults (replay ratio {out['replay_ratio']:g}): "
         f"{out['train_speedup']:.2f}x (target 2,000 steps/s and 5x); the quick defaults without the map "
         f"{out['train_env_steps_per_s_no_map']:.0f}, with it {out['train_env_steps_per_s_map']:.0f} "
-        f"({out['train_map_cost']:.2f}x the time a step)")
+        f"({out['train_map_cost']:.2f}x the time a step), with the map and its route "
+        f"{out['train_env_steps_per_s_route']:.0f} ({out['train_route_cost']:.2f}x)")
     log(f"evaluation, 200 test paths: {out['eval_paths_per_s_batch1']:.1f} paths/s one at a time, "
         f"{out['eval_paths_per_s']:.1f} batched ({out['eval_paths_per_s'] / out['eval_paths_per_s_batch1']:.1f}x; "
         f"same actions on {out['eval_batched_same_actions']:.1%} of the paths; target 50 paths/s)")

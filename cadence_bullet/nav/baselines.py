@@ -11,6 +11,8 @@ seen_map   the true occupancy of every cell its own flight has seen (camera fiel
            of a local view with a perfect memory
 map_plan   only the depth it perceived: the same planner on the map built from the depth maps
            (``nav.map_planner``; ground truth, or the network's estimate at the env's width)
+map_route  the same as map_plan: the first motion of the cell-to-cell route on that map, the
+           observation's ``plan`` hint (``nav.map_plan_in_obs``) followed as it is
 ========== ===================================================================================
 
 Each takes the env and answers ``predict(obs)`` with a motion at the env's first width (the static
@@ -27,7 +29,9 @@ from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import GreedyPolicy, RandomPolicy, evaluate_policy
 from cadence_bullet.nav.map_planner import PerceivedMapPlannerPolicy
 
-BASELINES = ("random", "greedy", "astar", "seen_map", "map_plan")
+BASELINES = ("random", "greedy", "astar", "seen_map", "map_plan", "map_route")
+MAP_BASELINES = ("map_plan", "map_route")
+"""The baselines that fly on the perceived map (the env gets ``nav.map_in_obs``, and the route)."""
 
 
 class AStarPolicy:
@@ -61,6 +65,19 @@ class SeenMapPolicy:
         return (int(np.flatnonzero(motions)[0]) if motions.any() else 0), None
 
 
+class RoutePolicy:
+    """The observation's route hint flown as it is: its lowest-index motion (a rotation where the
+    route starts behind), a motion that moves nothing where the map knows no route."""
+
+    def __init__(self, env: CadenceNavEnv):
+        if not env.nav.map_plan_in_obs:
+            raise ValueError("the route baseline needs nav.map_plan_in_obs")
+
+    def predict(self, obs, deterministic: bool = True):
+        plan = np.asarray(obs["plan"])
+        return (int(np.flatnonzero(plan)[0]) if plan.any() else 0), None
+
+
 def baseline_policy(name: str, env: CadenceNavEnv):
     """The baseline ``name`` (one of :data:`BASELINES`) on ``env``."""
     if name == "random":
@@ -73,18 +90,22 @@ def baseline_policy(name: str, env: CadenceNavEnv):
         return SeenMapPolicy(env)
     if name == "map_plan":
         return PerceivedMapPlannerPolicy(env)
+    if name == "map_route":
+        return RoutePolicy(env)
     raise ValueError(f"baseline {name!r} is not one of {', '.join(BASELINES)}")
 
 
 def evaluate_baselines(env: CadenceNavEnv, split: str = "test", names=BASELINES, n_paths: int | None = None
                        ) -> dict[str, dict]:
     """Each baseline's summary (``evaluate_policy``'s) on ``split``'s paths of every world of ``env``.
-    ``map_plan`` needs an env with ``nav.map_in_obs``; the others fly without the map."""
+    The map baselines fly with the map and the route on, the others without them."""
     out = {}
     for name in names:
         flown = env
-        if name != "map_plan" and env.nav.map_in_obs:
-            cfg = dataclasses.replace(env.cfg, nav=dataclasses.replace(env.nav, map_in_obs=False))
+        on = name in MAP_BASELINES
+        if (env.nav.map_in_obs, env.nav.map_plan_in_obs) != (on, on):
+            nav = dataclasses.replace(env.nav, map_in_obs=on, map_plan_in_obs=on)
+            cfg = dataclasses.replace(env.cfg, nav=nav)
             flown = CadenceNavEnv([None] * len(env.worlds), [w.paths_dir for w in env.worlds], cfg, mode=env.mode,
                                   static_rho=env.rhos[0], backend=env.backends)
         out[name] = evaluate_policy(baseline_policy(name, flown), flown, split, n_paths, batch=1)[0]

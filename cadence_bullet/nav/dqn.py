@@ -38,7 +38,8 @@ class DepthStackExtractor(BaseFeaturesExtractor):
 
     Where the observation holds the perceived map (``map``, (C, S, S) uint8, scaled to [0, 1] like
     the depth), a second CNN reads it (``map_channels`` filters: 4 x 4 stride 2, 4 x 4 stride 2,
-    3 x 3 stride 1) -> map_dim, concatenated after the depth features.
+    3 x 3 stride 1) -> map_dim, concatenated after the depth features; the route's first motions
+    (``plan``, (n_motion,) 0 or 1) come last as they are.
     """
 
     def __init__(self, observation_space: spaces.Dict, cnn_dim: int = 256, scale_depth: bool = False,
@@ -46,8 +47,9 @@ class DepthStackExtractor(BaseFeaturesExtractor):
                  map_channels: tuple[int, int, int] = (8, 16, 16), map_dim: int = 128):
         depth, vec = observation_space["depth"], observation_space["vec"]
         has_map = "map" in observation_space.spaces
+        n_plan = int(np.prod(observation_space["plan"].shape)) if "plan" in observation_space.spaces else 0
         super().__init__(observation_space,
-                         features_dim=cnn_dim + int(np.prod(vec.shape)) + (map_dim if has_map else 0))
+                         features_dim=cnn_dim + int(np.prod(vec.shape)) + (map_dim if has_map else 0) + n_plan)
         c, h, w = depth.shape
         k1, k2 = (8, 4) if min(h, w) >= 36 else (4, 2)  # small maps: smaller first kernel and stride
         c1, c2, c3 = channels
@@ -84,6 +86,8 @@ class DepthStackExtractor(BaseFeaturesExtractor):
         parts = [self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()]
         if self.map_cnn is not None:
             parts.append(self.map_linear(self.map_cnn(obs["map"].float() * self.scale)))
+        if "plan" in obs:
+            parts.append(obs["plan"].float())
         return th.cat(parts, dim=1)
 
 

@@ -13,6 +13,8 @@ depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest 
                                the FIFO is not yet full or the width was 0 (no image)
 map    (C, S, S) uint8         with ``nav.map_in_obs``: the map the flight has built from the depth it
                                perceived, two egocentric crops (``nav.perceived_map``)
+plan   (n_motion,) uint8       with ``nav.map_plan_in_obs``: 1 for each motion that starts the shortest
+                               route to the goal on the optimistic perceived map (``nav.map_planner``)
 movable (n_motion,) uint8       with ``nav.mask_blocked_moves``: 1 for each motion the avoidance's free
                                distance lets move the drone (rotations always), 0 for a blocked one
 vec    (v * tau,) float32      per step, newest first: distance to the target, bearing to the target
@@ -63,6 +65,7 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import load_path_sets
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.nav.map_planner import PerceivedRoute
 from cadence_bullet.nav.perceived_map import MapGeometry, PerceivedMap
 from cadence_bullet.sim.pose_sensor import PoseSensor
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, move_heading
@@ -108,6 +111,8 @@ class Episode:
     """Which of the env's worlds the episode flies in."""
     map: PerceivedMap | None = None
     """The map built from the depth perceived so far (``nav.map_in_obs``)."""
+    route: PerceivedRoute | None = None
+    """The route planned on that map (``nav.map_plan_in_obs``)."""
 
 
 @dataclass
@@ -219,6 +224,8 @@ class CadenceNavEnv(gym.Env):
                  "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32)}
         if self.nav.map_in_obs:
             parts["map"] = spaces.Box(0, 255, self.world.map_geometry.shape, np.uint8)
+        if self.nav.map_plan_in_obs:
+            parts["plan"] = spaces.Box(0, 1, (self.n_motion,), np.uint8)
         if self.nav.mask_blocked_moves:
             parts["movable"] = spaces.Box(0, 1, (self.n_motion,), np.uint8)
         self.observation_space = spaces.Dict(parts)
@@ -367,6 +374,9 @@ class CadenceNavEnv(gym.Env):
                                np.zeros(self.nav.vec_per_step * t, np.float32), world=self.world_index)
         if self.nav.map_in_obs:
             self.episode.map = PerceivedMap(self.world.map_geometry, (tx, ty), self.cfg.paths.goal_radius_m / self.res)
+            if self.nav.map_plan_in_obs:
+                self.episode.route = PerceivedRoute(self.episode.map, tuple(a.kind for a in self.motion.actions),
+                                                    self._move_cells, self.cfg.paths.goal_radius_m / self.res)
         self._push(rho)
         return self._obs(), self._info(rho, *self.backend.cost(rho), False)
 
@@ -386,6 +396,8 @@ class CadenceNavEnv(gym.Env):
         obs = {"depth": e.depth.copy(), "vec": e.vec.copy()}
         if e.map is not None:
             obs["map"] = e.map.crops(e.ix, e.iy, e.heading)
+        if e.route is not None:
+            obs["plan"] = e.route.first_motions(e.ix, e.iy, e.heading).astype(np.uint8)
         if self.world.movable is not None:
             obs["movable"] = self.world.movable[e.heading, e.ix, e.iy].copy()
         return obs

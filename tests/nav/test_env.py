@@ -121,23 +121,24 @@ def test_baselines_run_on_every_path(nav_data):
 @pytest.mark.parametrize("mode", ["adaptive", "ground_truth"])
 def test_live_backend_gives_the_cached_observations(nav_data, mode):
     """Same episodes, same actions: the live backend (PyBullet drone and camera, the network in
-    the loop) and the cache give the same observations (the perceived map included), rewards and
-    infos on the tiny world.
+    the loop) and the cache give the same observations (the perceived map and its route included),
+    rewards and infos on the tiny world.
 
-    The rendered depth is identical, and so is the map built from it; the network's is within one
+    The rendered depth is identical, and so are the map and the route built from it; the network's is within one
     level of the observation's uint8 depth on a few pixels: the cache predicts batches of 64 in worker
     processes, the live backend one image, and oneDNN's convolutions sum in an order that follows the
     batch and the threads (the tiny network's depth in cm: 15-32 of 147,456 values 1 cm apart between
-    batch 64 and batch 1); the map built from it then differs in at most a few cells."""
+    batch 64 and batch 1); the map built from it then differs in at most a few cells, which can
+    change the route's first moves on a few steps."""
     from cadence_bullet.config import apply_overrides
 
     cache, paths, cfg = nav_data
-    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True}})
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True, "map_plan_in_obs": True}})
     cached = CadenceNavEnv(cache, paths, cfg, mode=mode)
     live = CadenceNavEnv(cache, paths, cfg, mode=mode, backend="live")
     assert live.backend.__class__.__name__ == "LiveBackend" and (mode == "ground_truth") == (live.backend.net is None)
     gen = np.random.default_rng(0)
-    steps = 0
+    steps = other_route = 0
     for index in range(6):
         o1, i1 = cached.reset(options={"split": "val", "index": index})
         o2, i2 = live.reset(options={"split": "val", "index": index})
@@ -148,6 +149,8 @@ def test_live_backend_gives_the_cached_observations(nav_data, mode):
                     assert gap.max() <= 1 and np.mean(gap > 0) < 0.002, (index, steps, gap.max(), np.mean(gap > 0))
                 elif k == "map" and mode != "ground_truth":
                     assert np.mean(o1[k] != o2[k]) < 0.01, (index, steps, np.mean(o1[k] != o2[k]))
+                elif k == "plan" and mode != "ground_truth":
+                    other_route += not np.array_equal(o1[k], o2[k])  # a cell of the map can move it
                 else:
                     assert np.array_equal(o1[k], o2[k]), (index, steps, k)
             assert {k: i1[k] for k in i1} == {k: i2[k] for k in i2}
@@ -158,7 +161,7 @@ def test_live_backend_gives_the_cached_observations(nav_data, mode):
             steps += 1
             if te1 or tr1:
                 break
-    assert steps >= 30
+    assert steps >= 30 and other_route <= 0.1 * steps, (steps, other_route)
     live.backend.close()
 
 

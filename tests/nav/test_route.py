@@ -1,0 +1,122 @@
+"""The route hint on the perceived map (nav.map_planner.PerceivedRoute, ``nav.map_plan_in_obs``)."""
+
+import numpy as np
+import pytest
+
+from cadence_bullet.config import apply_overrides
+from cadence_bullet.errors import ConfigError
+from cadence_bullet.nav.env import CadenceNavEnv
+from cadence_bullet.nav.map_planner import PerceivedRoute
+from cadence_bullet.nav.perceived_map import MapGeometry, PerceivedMap
+from cadence_bullet.world.motion import action_set
+
+ACTIONS = action_set((2.0, 4.0, 8.0))  # rotate cw, ccw, strafe right 1/2/4 cells, strafe left, forward
+KINDS = tuple(a.kind for a in ACTIONS)
+CELLS = [0, 0] + [int(a.magnitude_m / 2.0) for a in ACTIONS[2:]]
+FORWARD_4, STRAFE_LEFT_4 = ACTIONS.index(ACTIONS[-1]), KINDS.index("strafe_left") + 2
+
+
+def _route(target, occupied=()):
+    g = MapGeometry(n=20, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=False, range_m=64.0,
+                    crop_cells=8, visits=True)
+    m = PerceivedMap(g, target=target, goal_radius_cells=1.0)
+    for cell in occupied:
+        m.occupy(*cell)
+    m.visit(5, 10)
+    return m, PerceivedRoute(m, KINDS, CELLS, goal_radius_cells=1.0)
+
+
+def test_the_route_takes_the_move_that_gains_most():
+    """Open map, target 10 cells ahead (facing +x): the longest forward move (4 cells) gains most;
+    the target behind: no move gains, both rotations are on the route."""
+    _, route = _route((15, 10))
+    plan = route.first_motions(5, 10, 0)
+    assert plan.tolist() == [i == FORWARD_4 for i in range(len(KINDS))]
+    assert route.distance(5, 10) == 10 - 1  # the goal disk's edge, one cell short of the target
+    _, behind = _route((0, 10))
+    assert behind.first_motions(5, 10, 0).tolist() == [True, True] + [False] * (len(KINDS) - 2)
+
+
+def test_the_route_goes_round_a_wall_and_stops_short_of_it():
+    """A wall across the way one cell ahead, open to the left (+y) above it: forward moves end where
+    they start (they gain nothing); the route strafes left, as far as the map lets it gain most."""
+    wall = [(6, y) for y in range(0, 15)]
+    _, route = _route((15, 10), wall)
+    plan = route.first_motions(5, 10, 0)
+    assert plan.any() and not plan[KINDS.index("forward") + 2:].any()
+    assert all(KINDS[a] == "strafe_left" for a in np.flatnonzero(plan)), np.flatnonzero(plan)
+    assert plan[STRAFE_LEFT_4]  # 4 cells of the 5 to the wall's end: the most it gains in one move
+
+
+def test_no_route_no_hint():
+    """The target walled in on every side: nothing is on the route."""
+    box = [(x, y) for x in range(12, 19) for y in range(7, 14) if x in (12, 18) or y in (7, 13)]
+    _, route = _route((15, 10), box)
+    assert not route.first_motions(5, 10, 0).any() and route.distance(5, 10) == np.inf
+
+
+def test_the_route_replans_only_where_the_answer_can_change():
+    """A cell found occupied farther from the goal than the drone leaves the route as it was; one on
+    the way (nearer the goal) makes it replan."""
+    m, route = _route((15, 10))
+    route.first_motions(5, 10, 0)
+    assert route.replans == 1
+    m.occupy(2, 10)  # behind the drone: farther from the goal
+    route.first_motions(5, 10, 0)
+    assert route.replans == 1
+    m.occupy(9, 10)  # on the way
+    plan = route.first_motions(5, 10, 0)
+    # the way round the cell is two steps longer; forward 4 stops at 8, still the move that gains most
+    assert route.replans == 2 and route.distance(5, 10) == 9 + 2 and plan[FORWARD_4]
+
+
+def _route_env(nav_data, mode="ground_truth", **nav):
+    cache, paths, cfg = nav_data
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True, "map_plan_in_obs": True, **nav}})
+    return CadenceNavEnv(cache, paths, cfg, mode=mode)
+
+
+@pytest.mark.parametrize("rule", ["sticky", "evidence"])
+def test_the_replanned_route_equals_a_route_planned_from_scratch(nav_data, rule):
+    """Every step of random flights, the env's ``plan`` (its route replanned only where needed) is
+    the hint a route planned afresh on the same map gives."""
+    env = _route_env(nav_data, mode="adaptive", map_occupancy=rule)
+    gen = np.random.default_rng(4)
+    checked = 0
+    for index in range(4):
+        obs, _ = env.reset(options={"split": "val", "index": index})
+        for _ in range(25):
+            e = env.episode
+            fresh = PerceivedRoute(e.map, tuple(a.kind for a in env.motion.actions), env._move_cells,
+                                   env.cfg.paths.goal_radius_m / env.res)
+            assert np.array_equal(obs["plan"], fresh.first_motions(e.ix, e.iy, e.heading).astype(np.uint8))
+            checked += 1
+            obs, _, terminated, truncated, _ = env.step(int(gen.integers(env.action_space.n)))
+            if terminated or truncated:
+                break
+        assert e.route.replans < checked  # not replanned at every step
+    assert checked >= 60
+
+
+def test_following_the_hint_reaches_the_goal(nav_data):
+    """The hint flown as it is (the map_route baseline) reaches nearly every tiny test path, and the
+    env with it passes gymnasium's checker."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    from cadence_bullet.nav.baselines import RoutePolicy
+    from cadence_bullet.nav.evaluate import evaluate_policy
+
+    env = _route_env(nav_data)
+    assert env.observation_space["plan"].shape == (env.n_motion,)
+    summary, _ = evaluate_policy(RoutePolicy(env), env, "test")
+    assert summary["success_rate"] >= 0.9, summary["success_rate"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(_route_env(nav_data, mode="adaptive"), skip_render_check=True)
+
+
+def test_the_hint_needs_the_map(tiny_cfg):
+    with pytest.raises(ConfigError, match="nav.map_plan_in_obs needs nav.map_in_obs"):
+        apply_overrides(tiny_cfg, {"nav": {"map_plan_in_obs": True}})
