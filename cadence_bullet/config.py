@@ -30,7 +30,7 @@ Renderer = Literal["tiny", "egl"]
 SplitMode = Literal["random", "quadrant"]
 YawMode = Literal["continuous", "headings"]
 Algorithm = Literal["double_dqn", "dqn"]
-Expert = Literal["planner", "seen_map"]
+Expert = Literal["planner", "seen_map", "route"]
 EXPERTS = get_args(Expert)
 """Who can demonstrate and label the warm start (``warm_start.expert``)."""
 
@@ -666,7 +666,9 @@ class WarmStartConfig:
     """Who demonstrates and labels DAgger's states: 'planner' (A* on the whole map) or 'seen_map'
     (the planner on the map as far as the drone has seen it, unseen cells free, replanned as it
     sees more: ``data.seen_map``; it flies its own demonstrations, about 2x A*'s length, and
-    costs about 15 ms a labelled state on quick)."""
+    costs about 15 ms a labelled state on quick), or 'route' (the observation's own route hint,
+    ``nav.map_plan_in_obs``: the planner on the perceived map, which knows only what the policy's
+    depth showed; it flies its own demonstrations, and its labels are read from the observation)."""
     label_workers: int = 2
     """Processes the seen-map expert flies its demonstrations (one world each) and labels DAgger's
     flights over (the result is the same for any count)."""
@@ -779,6 +781,8 @@ class Preset:
 
         _check(self.dqn.algorithm == "double_dqn" or not self.dqfd.used,
                "dqn.algorithm 'dqn' has no DQfD: set dqfd.demo_in_batch and dqfd.dqfd_pretrain_steps to 0")
+        _check(self.warm_start.expert != "route" or self.nav.map_plan_in_obs,
+               "warm_start.expert: route needs nav.map_plan_in_obs (its labels are the observation's plan)")
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -8,7 +8,8 @@ disk), not only the one A* happened to take. The expert is the planner on the wh
 (``warm_start.expert: planner``) or the seen-map expert (``seen_map``,
 :mod:`cadence_bullet.data.seen_map`: the planner on the map as far as the drone has seen it, unseen
 cells free), which flies its own demonstrations and labels DAgger's states from what the learner's
-own flight has shown. In adaptive mode the width of each demonstration
+own flight has shown, or the route on the perceived map (``route``: the observation's ``plan``
+hint, ``nav.map_plan_in_obs``), whose labels every observation carries. In adaptive mode the width of each demonstration
 step is drawn at random and every width counts as expert: the motion is taught, the width is
 left for the RL to learn from the energy term (with a factorised Q head, ``dqn.q_head``, the
 classifier's loss does not reach the width output at all).
@@ -25,6 +26,7 @@ import torch as th
 
 from cadence_bullet.config import EXPERTS
 from cadence_bullet.data.planning import by_target
+from cadence_bullet.errors import ConfigError
 from cadence_bullet.nav.dqn import supervised_logits
 from cadence_bullet.nav.env import CadenceNavEnv, fly_paths
 
@@ -101,10 +103,12 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
     ``env``; with ``all_optimal`` every optimal action of a state is expert, else only the one on
     the stored path. With ``expert`` "seen_map" the seen-map expert flies from each path's start
     to its target (a seeded choice among its optimal motions each step, up to the time limit), and
-    its optimal motions are the expert ones (``all_optimal`` is then moot). ``workers``: processes
+    its optimal motions are the expert ones (``all_optimal`` is then moot); "route" flies the
+    observation's route hint the same way. ``workers``: processes
     the worlds are shared out over (the same demonstrations for any count)."""
     if expert not in EXPERTS:
         raise ValueError(f"expert {expert!r} is not one of {EXPERTS}")
+    _check_route(env, expert)
     parts = _in_each_world(env, n_paths, seed,
                            lambda n, s: _demonstrations_in_world(env, n, s, all_optimal, split, expert), workers)
     if len(parts) == 1:
@@ -112,6 +116,11 @@ def collect_demonstrations(env: CadenceNavEnv, n_paths: int, seed: int = 0, all_
     return Demonstrations(**{f: (_concatenated([getattr(p, f) for p in parts]) if f.endswith("obs") else
                                  np.concatenate([getattr(p, f) for p in parts]))
                              for f in ("obs", "actions", "rewards", "next_obs", "dones", "expert", "returns")})
+
+
+def _check_route(env: CadenceNavEnv, expert: str) -> None:
+    if expert == "route" and "plan" not in env.observation_space.spaces:
+        raise ConfigError("warm_start.expert: route needs nav.map_plan_in_obs (its labels are the observation's plan)")
 
 
 def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_optimal: bool,
@@ -134,6 +143,8 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
         if expert == "seen_map":
             flight, pick = env.seen_map.flight(target), np.random.default_rng([seed, i])
             moves = itertools.repeat(None)  # the expert decides each step, up to the time limit
+        elif expert == "route":
+            pick, moves = np.random.default_rng([seed, i]), itertools.repeat(None)
         else:
             ctg = planner.goal_cost_to_go(target) if all_optimal else None
             moves = iter(paths.actions_of(i))
@@ -144,6 +155,11 @@ def _demonstrations_in_world(env: CadenceNavEnv, n_paths: int, seed: int, all_op
                 motion_ok = flight.optimal_motions(e.ix, e.iy, e.heading)
                 if not motion_ok.any():
                     break  # cut off from the goal even on the optimistic map
+                a, width = int(pick.choice(np.flatnonzero(motion_ok))), int(pick.integers(n_rho))
+            elif expert == "route":
+                motion_ok = obs["plan"].astype(bool)
+                if not motion_ok.any():
+                    break  # the map knows no way to the goal
                 a, width = int(pick.choice(np.flatnonzero(motion_ok))), int(pick.integers(n_rho))
             else:
                 state = int(env.motion.state_index(e.ix, e.iy, e.heading))
@@ -182,7 +198,7 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     ``n_paths`` train paths (a seeded choice) and label every state it visits with the optimal
     motions from there, so that pre-training also sees the states a learner drifts into. With
     ``expert`` "seen_map" the labels are the seen-map expert's on the map as far as that flight
-    has seen it.
+    has seen it; with "route" the route hint each observation holds.
 
     ``batch`` paths fly at once (one forward pass per step for all of them, the env's episode state
     swapped in per path); the result is in path order whatever the batch (tested). The paths are
@@ -191,6 +207,7 @@ def label_policy_states(env: CadenceNavEnv, model, n_paths: int, seed: int = 0, 
     Returns:
         observations (dict of stacked arrays) and (N, n_actions) bool expert masks.
     """
+    _check_route(env, expert)
     parts = _in_each_world(env, n_paths, seed, lambda n, s: _label_in_world(env, model, n, s, batch, expert, workers))
     if len(parts) == 1:
         return parts[0]
@@ -215,6 +232,9 @@ def _label_in_world(env: CadenceNavEnv, model, n_paths: int, seed: int, batch: i
             if expert == "seen_map":
                 states[i].append((e.ix, e.iy, e.heading))
                 labelled[i].append(obs)
+            elif expert == "route":
+                if obs["plan"].any():
+                    labelled[i].append((obs, np.tile(obs["plan"].astype(bool), n_rho)))
             else:
                 optimal = env.optimal_actions()
                 if optimal.any():  # not at the goal (nor cut off from it)

@@ -120,3 +120,22 @@ def test_following_the_hint_reaches_the_goal(nav_data):
 def test_the_hint_needs_the_map(tiny_cfg):
     with pytest.raises(ConfigError, match="nav.map_plan_in_obs needs nav.map_in_obs"):
         apply_overrides(tiny_cfg, {"nav": {"map_plan_in_obs": True}})
+
+
+def test_the_route_expert_labels_what_the_observation_says(nav_data, tiny_cfg):
+    """The route as the warm start's expert: its demonstrations follow the hint, every expert label
+    is the observation's plan (every width of it in adaptive mode), DAgger's too; without the hint
+    it is refused."""
+    from cadence_bullet.nav.algorithms import make_model
+    from cadence_bullet.nav.warm_start import collect_demonstrations, label_policy_states
+
+    env = _route_env(nav_data, mode="adaptive")
+    demos = collect_demonstrations(env, 8, seed=1, expert="route")
+    n_rho = len(env.rhos)
+    assert len(demos) > 10
+    assert np.array_equal(demos.expert, np.tile(demos.obs["plan"].astype(bool), n_rho))
+    assert demos.expert[np.arange(len(demos)), demos.actions].all()  # it flew what it labels
+    obs, labels = label_policy_states(env, make_model(env, env.cfg, seed=0), 6, seed=2, expert="route")
+    assert len(labels) > 5 and np.array_equal(labels, np.tile(obs["plan"].astype(bool), n_rho))
+    with pytest.raises(ConfigError, match="route needs nav.map_plan_in_obs"):
+        apply_overrides(tiny_cfg, {"nav": {"map_in_obs": True}, "warm_start": {"expert": "route"}})
