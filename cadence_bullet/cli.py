@@ -369,14 +369,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
         raise ConfigError("--paths needs --world (a run's own paths come from its config.json)")
     if args.width_context and (args.world or args.depth_rho is not None or args.backend != "cache"
-                               or args.checkpoint != "best"):
+                               or args.checkpoint != "best" or args.map_occupancy):
         from cadence_bullet.errors import ConfigError
 
-        raise ConfigError("--width-context replays the run's own flights: no --world, --depth-rho, --backend or "
-                          "--checkpoint with it")
+        raise ConfigError("--width-context replays the run's own flights: no --world, --depth-rho, --backend, "
+                          "--checkpoint or --map-occupancy with it")
     summary = evaluate_run(args.run, args.split, args.backend, args.n_paths, _fallback_preset(args), args.checkpoint,
                            world=args.world, paths=args.paths, agreement=args.expert_agreement,
-                           depth_rho=args.depth_rho, predictions=_predictions_name(args.predictions))
+                           depth_rho=args.depth_rho, predictions=_predictions_name(args.predictions),
+                           map_occupancy=args.map_occupancy)
     if args.width_context:
         from cadence_bullet.analysis.width_context import width_context
         from cadence_bullet.fsutil import atomic_write_json
@@ -614,7 +615,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--expert-agreement", nargs="?", const="planner", default=None, choices=EXPERTS,
                      help="also the share of the states along the expert's flights of the split where the policy's "
                           "greedy motion is optimal (an imitation's hold-out step accuracy); the expert: planner "
-                          "(A* on the whole map, default) or seen_map (the map as far as the drone has seen it)")
+                          "(A* on the whole map, default), seen_map (the map as far as the drone has seen it) or "
+                          "route (the observation's route hint)")
     ev2.add_argument("--paths", type=Path, default=None,
                      help="with --world: its path set (default WORLD/paths; cadence paths --whole-world makes one "
                           "over the whole map)")
@@ -624,6 +626,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--predictions", default=None,
                      help="with --depth-rho: the network's model folder or 16-hex name (default: the run's, else "
                           "the cache's latest)")
+    ev2.add_argument("--map-occupancy", choices=("sticky", "evidence"), default=None,
+                     help="build the policy's map by this rule instead of its own (nav.map_occupancy): "
+                          "eval_SPLIT..._map-RULE.json")
     ev2.add_argument("--width-context", action="store_true",
                      help="also relate each step's width to its context (the share of the next view its map "
                           "does not know yet, the target's distance, the clutter around): "

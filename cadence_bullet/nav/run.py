@@ -8,6 +8,8 @@ with the checksum that names it. ``load_run`` reads it back; ``run_env`` rebuild
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 from pathlib import Path
 
@@ -181,7 +183,7 @@ CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last":
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
                  fallback: Preset | None = None, checkpoint: str = "best", world: str | Path | None = None,
                  paths: str | Path | None = None, agreement: bool = False, depth_rho: float | None = None,
-                 predictions: str | None = None) -> dict:
+                 predictions: str | None = None, map_occupancy: str | None = None) -> dict:
     """Evaluate a run's ``checkpoint`` (one of CHECKPOINTS; the best model, or the last checkpoint
     where there is none) on ``split`` in the run's own env, or on ``world`` (a world of the same
     preset, ``paths`` its path set: a world the policy never saw); writes ``eval_SPLIT.json``
@@ -193,7 +195,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     ``expert_agreement``: the share of the states along that expert's flights of the split where
     the policy's greedy motion is one of its optimal ones (``nav.warm_start.expert_agreement``;
     ``seen_map_agreement`` for the seen-map expert). With ``depth_rho`` a ground-truth or static run
-    flies on the network's depth at that width (:func:`run_env`; ``_rho-R`` in the file name)."""
+    flies on the network's depth at that width (:func:`run_env`; ``_rho-R`` in the file name); with
+    ``map_occupancy`` its map combines frames by that rule instead of its own (``_map-RULE``)."""
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
@@ -202,6 +205,10 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
 
     run = Path(run_dir)
     cfg, record = load_run(run, fallback)
+    if map_occupancy is not None:
+        if not cfg.nav.map_in_obs:
+            raise ConfigError(f"{run}: its policy has no map, so no map occupancy rule to change")
+        cfg = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_occupancy=map_occupancy))
     if world is not None and backend != "cache":
         raise ConfigError("evaluating on another world uses the cache backend")
     env = run_env(record, cfg, backend=backend, world=world, paths=paths, depth_rho=depth_rho, predictions=predictions)
@@ -233,5 +240,8 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     if depth_rho is not None:
         suffix += f"_rho-{depth_rho:g}"
         summary["depth_rho"], summary["predictions"] = float(depth_rho), env.worlds[0].backend.model_sha
+    if map_occupancy is not None:
+        suffix += f"_map-{map_occupancy}"
+        summary["map_occupancy"] = map_occupancy
     atomic_write_json(run / f"eval_{split}{suffix}.json", {"summary": summary, "paths": records})
     return summary

@@ -771,7 +771,7 @@ def _train_tiny_map_run(nav_data, tmp_path, mode: str):
 @pytest.mark.slow
 def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_path, capsys):
     """--depth-rho flies a policy trained on the rendered depth on the network's estimate at one
-    width, its map built from that estimate; a width the cache has no predictions of, and an
+    width, its map built from that estimate (by its own rule, or by --map-occupancy's); a width the cache has no predictions of, and an
     adaptive run, are one line each, exit 2, nothing written."""
     import json
 
@@ -784,6 +784,9 @@ def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_pat
     assert swapped["summary"]["depth_rho"] == 0.5 and len(swapped["summary"]["predictions"]) == 16
     assert len(swapped["paths"]) == len(own) and {r for p in swapped["paths"] for r in p["rhos"]} == {0.5}
     assert swapped["summary"]["mean_energy_mJ"] > 0  # the network now runs every step
+    assert main(["evaluate", "--run", str(run), "--depth-rho", "0.5", "--map-occupancy", "evidence"]) == 0
+    voted = json.loads((run / "eval_test_rho-0.5_map-evidence.json").read_text())
+    assert voted["summary"]["map_occupancy"] == "evidence" and len(voted["paths"]) == len(own)
     before = sorted(f.name for f in run.iterdir())
     capsys.readouterr()
     assert main(["evaluate", "--run", str(run), "--depth-rho", "0.3"]) == 2
