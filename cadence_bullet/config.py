@@ -483,6 +483,11 @@ class NavConfig:
     map_bumps: bool = True
     """A move the avoidance stopped short marks the cell it could not enter occupied (what the
     distance sensor measured), so that the map learns the obstacles the depth maps missed."""
+    map_range_sensor: bool = False
+    """Each step the map also takes what the avoidance's distance sensor measures (the ranges of
+    ``nav.range_in_vec``): in each move direction, the first cell its free distance ends before
+    (within the longest move) is occupied for good, as a bump's is, so that a move the sensor
+    knows is blocked is blocked on the map and in its route too."""
     map_occupancy: Literal["sticky", "evidence"] = "sticky"
     """How the map combines frames (``nav.perceived_map.OCCUPANCY_RULES``): 'sticky', a cell hit
     once stays occupied; 'evidence', a cell is occupied while the frames that hit it outnumber

@@ -385,11 +385,26 @@ class CadenceNavEnv(gym.Env):
         e.depth[1:] = e.depth[:-1].copy()
         e.depth[0] = self.backend.perceive(e.ix, e.iy, e.heading, rho)
         if e.map is not None:
+            if self.nav.map_range_sensor:
+                self._map_ranges(e)
             e.map.observe(e.ix, e.iy, e.heading, e.depth[0])
             e.map.visit(e.ix, e.iy)
         v = self.nav.vec_per_step
         e.vec[v:] = e.vec[:-v].copy()
         e.vec[:v] = self._vec(e)
+
+    def _map_ranges(self, e: Episode) -> None:
+        """``nav.map_range_sensor``: the cell each move direction's free distance ends before (the
+        avoidance's reading, up to the longest move), occupied on the episode's map."""
+        longest = max(self._move_cells)
+        for kind in ("forward", "strafe_right", "strafe_left"):
+            h = move_heading(e.heading, kind)
+            k = int(self.motion.run[h, e.ix, e.iy])
+            if k < longest:
+                dx, dy = HEADING_STEP[h]
+                x, y = e.ix + (k + 1) * dx, e.iy + (k + 1) * dy
+                if 0 <= x < self.motion.n and 0 <= y < self.motion.n:  # beyond the edge: the border, occupied
+                    e.map.occupy(x, y)
 
     def _obs(self) -> dict:
         e = self.episode

@@ -133,7 +133,7 @@ def test_live_backend_gives_the_cached_observations(nav_data, mode):
     from cadence_bullet.config import apply_overrides
 
     cache, paths, cfg = nav_data
-    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True, "map_plan_in_obs": True}})
+    cfg = apply_overrides(cfg, {"nav": {"map_in_obs": True, "map_plan_in_obs": True, "map_range_sensor": True}})
     cached = CadenceNavEnv(cache, paths, cfg, mode=mode)
     live = CadenceNavEnv(cache, paths, cfg, mode=mode, backend="live")
     assert live.backend.__class__.__name__ == "LiveBackend" and (mode == "ground_truth") == (live.backend.net is None)

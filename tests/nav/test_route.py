@@ -139,3 +139,37 @@ def test_the_route_expert_labels_what_the_observation_says(nav_data, tiny_cfg):
     assert len(labels) > 5 and np.array_equal(labels, np.tile(obs["plan"].astype(bool), n_rho))
     with pytest.raises(ConfigError, match="route needs nav.map_plan_in_obs"):
         apply_overrides(tiny_cfg, {"nav": {"map_in_obs": True}, "warm_start": {"expert": "route"}})
+
+
+def test_the_range_sensor_puts_what_it_measures_on_the_map(nav_data):
+    """With ``nav.map_range_sensor`` the cell each move direction's free distance ends before is
+    occupied on the map, so that with the blocked moves masked the hint never points only at
+    moves the mask forbids (without it, it does)."""
+    from cadence_bullet.nav.perceived_map import OCCUPIED
+    from cadence_bullet.world.motion import HEADING_STEP, move_heading
+
+    def conflicts(env):
+        gen, n, checked = np.random.default_rng(5), 0, 0
+        for index in range(6):
+            obs, _ = env.reset(options={"split": "val", "index": index})
+            for _ in range(20):
+                e = env.episode
+                if env.nav.map_range_sensor:
+                    for kind in ("forward", "strafe_right", "strafe_left"):
+                        h = move_heading(e.heading, kind)
+                        k = int(env.motion.run[h, e.ix, e.iy])
+                        x, y = np.array((e.ix, e.iy)) + (k + 1) * np.array(HEADING_STEP[h])
+                        if k < max(env._move_cells) and 0 <= x < env.motion.n and 0 <= y < env.motion.n:
+                            assert e.map.world_state()[x, y] == OCCUPIED
+                plan, movable = obs["plan"].astype(bool), obs["movable"].astype(bool)
+                n += plan.any() and not (plan & movable).any()
+                checked += 1
+                allowed = np.flatnonzero(movable)
+                obs, _, terminated, truncated, _ = env.step(int(gen.choice(allowed)))
+                if terminated or truncated:
+                    break
+        return n, checked
+
+    sensed, checked = conflicts(_route_env(nav_data, mask_blocked_moves=True, map_range_sensor=True))
+    assert sensed == 0 and checked > 50
+    assert conflicts(_route_env(nav_data, mask_blocked_moves=True))[0] > 0
