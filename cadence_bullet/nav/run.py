@@ -9,7 +9,6 @@ with the checksum that names it. ``load_run`` reads it back; ``run_env`` rebuild
 from __future__ import annotations
 
 import dataclasses
-
 import json
 from pathlib import Path
 
