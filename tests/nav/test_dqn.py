@@ -771,8 +771,8 @@ def _train_tiny_map_run(nav_data, tmp_path, mode: str):
 @pytest.mark.slow
 def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_path, capsys):
     """--depth-rho flies a policy trained on the rendered depth on the network's estimate at one
-    width, its map built from that estimate (by its own rule, or by --map-occupancy's); a width the cache has no predictions of, and an
-    adaptive run, are one line each, exit 2, nothing written."""
+    width, its map built from that estimate (by its own rule, or by --map-occupancy's); a width the
+    cache has no predictions of, and an adaptive run, are one line each, exit 2, nothing written."""
     import json
 
     from cadence_bullet.cli import main
