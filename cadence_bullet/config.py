@@ -529,6 +529,8 @@ class NavConfig:
                f"nav.map_occupancy {self.map_occupancy!r} is not sticky or evidence")
         _check(self.map_in_obs or not self.map_plan_in_obs,
                "nav.map_plan_in_obs needs nav.map_in_obs (the route is planned on the perceived map)")
+        _check(self.map_in_obs or not self.map_range_sensor,
+               "nav.map_range_sensor needs nav.map_in_obs (it writes the sensor's readings on the perceived map)")
         _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
             self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 

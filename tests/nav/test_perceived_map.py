@@ -169,7 +169,7 @@ def test_the_env_with_the_map_passes_the_checkers(nav_data):
 
 
 @pytest.mark.parametrize("nav", [{"map_cells": 31}, {"map_cells": 4}, {"map_range_m": 0.0}, {"map_range_m": 300.0},
-                                 {"map_occupancy": "vote"}])
+                                 {"map_occupancy": "vote"}, {"map_range_sensor": True}])
 def test_map_settings_out_of_range_are_refused(tiny_cfg, nav):
     with pytest.raises(ConfigError, match="nav.map_"):
         apply_overrides(tiny_cfg, {"nav": nav})
