@@ -666,6 +666,11 @@ def main(argv: list[str] | None = None) -> int:
     except CadenceError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a full disk, a read-only folder: every write is atomic, so what was there is whole
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{e.strerror or e} (nothing half-written is left; free the space or fix the "
+              "folder and rerun the same command to resume)", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

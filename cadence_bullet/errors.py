@@ -23,3 +23,7 @@ class RendererError(CadenceError):
 
 class DatasetError(CadenceError):
     """A dataset folder whose manifest or shards are missing, malformed or inconsistent."""
+
+
+class OutputError(CadenceError):
+    """An output folder a stage may not write: it holds foreign files, is a file, or is in use."""

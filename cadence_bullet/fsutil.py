@@ -34,10 +34,21 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             os.fsync(f.fileno())
         os.chmod(tmp, 0o644)  # mkstemp creates 0600
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+        named = named_os_error(e, path)
+        if named is e:
+            raise
+        raise named from e
+
+
+def named_os_error(e: BaseException, path: Path) -> BaseException:
+    """``e``, or where it is an OSError that names no file (a full disk's ENOSPC on write), the
+    same error naming ``path``: the one error line then says which file could not be written."""
+    if isinstance(e, OSError) and not e.filename and e.errno is not None:
+        return OSError(e.errno, e.strerror or str(e), str(path))
+    return e
 
 
 def json_bytes(obj: Any) -> bytes:

@@ -37,6 +37,27 @@ def tiny_world_fine(tmp_path_factory, tiny_cfg) -> Path:
     return out
 
 
+@pytest.fixture(scope="session")
+def stages(tiny_world, tmp_path_factory):
+    """Small real artefacts of every stage: a tiny dataset, a 1-epoch model, a cache, two path sets."""
+    from cadence_bullet.data.cache import build_cache
+    from cadence_bullet.data.collect import collect_rgbd
+    from cadence_bullet.data.paths import make_paths
+    from cadence_bullet.perception.train import train_mde
+
+    root = tmp_path_factory.mktemp("bad")
+    cfg = get_preset("tiny")
+    collect_rgbd(tiny_world, root / "ds", apply_overrides(cfg, {"collect": {"n_samples": 24, "shard_size": 8}}),
+                 seed=3, progress=False)
+    train_mde(root / "ds", root / "model", apply_overrides(cfg.mde, {"epochs": 1}), progress=False,
+              log=lambda *a: None)
+    build_cache(tiny_world, root / "cache", cfg, progress=False)
+    make_paths(tiny_world, root / "paths", cfg, seed=0)
+    generate_world(cfg.world, 17, "tiny", root / "tiny-17")
+    make_paths(root / "tiny-17", root / "paths-17", cfg, seed=0)
+    return {"root": root, "world": tiny_world}
+
+
 @pytest.fixture(autouse=True)
 def _one_torch_thread_per_worker():
     """pytest -n 2 runs two workers on two cores: one torch thread each. More threads oversubscribe

@@ -29,13 +29,13 @@ from cadence_bullet.config import CameraConfig, Preset
 from cadence_bullet.data.shards import (
     check_or_write_request,
     read_manifest,
-    remove_stale_temp_files,
     run_jobs,
     shard_checksums,
     write_shard,
 )
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.world.grid import Grid, cm_to_depth, depth_to_cm
 from cadence_bullet.world.motion import HEADINGS_DEG
 
@@ -108,6 +108,7 @@ def _render_chunk(job: tuple[int, str, np.ndarray]) -> int:
     return len(views)
 
 
+@owns_output("cache")
 def build_cache(world_dir: str | Path, out: str | Path, cfg: Preset, progress: bool = True,
                 only_chunks: list[int] | None = None) -> dict:
     """Render every free view of ``world_dir`` into ``out`` (resumable); returns a summary.
@@ -127,7 +128,6 @@ def build_cache(world_dir: str | Path, out: str | Path, cfg: Preset, progress: b
     chunks, chunk_idx, row_idx = plan_chunks(occupied, cfg.cache.chunk_cells)
     chunk_dir = out / "chunks"
     chunk_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temp_files(chunk_dir)
     todo = [k for k, v in enumerate(chunks) if shard_checksums(chunk_dir, chunk_name(k), ARRAYS, len(v)) is None]
     total = sum(len(v) for v in chunks)
     if only_chunks is not None:

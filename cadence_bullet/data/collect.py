@@ -27,13 +27,13 @@ from cadence_bullet.config import CameraConfig, CollectConfig, Preset
 from cadence_bullet.data.shards import (
     check_or_write_request,
     npy_bytes,
-    remove_stale_temp_files,
     run_jobs,
     shard_checksums,
     write_shard,
 )
 from cadence_bullet.errors import PoseError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.world.grid import depth_to_cm, in_holdout
 
 SCHEMA_VERSION = 1
@@ -117,6 +117,7 @@ def shard_name(k: int) -> str:
 
 
 # -- the stage ------------------------------------------------------------------------------
+@owns_output("dataset")
 def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int, progress: bool = True) -> dict:
     """Collect ``cfg.collect.n_samples`` RGB-D pairs from ``world_dir`` into ``out`` (resumable).
 
@@ -150,7 +151,6 @@ def collect_rgbd(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int,
         atomic_write_bytes(out / "split.npy", npy_bytes(split))
     shard_dir = out / "shards"
     shard_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temp_files(shard_dir)
     n_shards = -(-cc.n_samples // cc.shard_size)
     bounds = [(k * cc.shard_size, min(cc.n_samples, (k + 1) * cc.shard_size)) for k in range(n_shards)]
     todo = [k for k, (a, b) in enumerate(bounds) if shard_checksums(shard_dir, shard_name(k), ARRAYS, b - a) is None]

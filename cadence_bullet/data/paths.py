@@ -29,6 +29,7 @@ from cadence_bullet.config import PathsConfig, Preset
 from cadence_bullet.data.planning import Planner
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
+from cadence_bullet.outputs import owns_output
 
 SPLITS = ("train", "val", "test")
 SCHEMA_VERSION = 1
@@ -163,6 +164,7 @@ def _sample_split(planner: Planner, region: np.ndarray, count: int, cfg: PathsCo
 REGIONS = ("quadrants", "whole")
 
 
+@owns_output("paths")
 def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int, region: str = "quadrants") -> dict:
     """Write the episode sets of ``world_dir`` to ``out``; returns the manifest.
 

@@ -56,12 +56,6 @@ def shard_checksums(folder: Path, stem: str, names: Iterable[str], count: int) -
         return None
 
 
-def remove_stale_temp_files(folder: Path) -> None:
-    """Delete temp files a killed run left half-written (never renamed into place)."""
-    for stale in Path(folder).glob(".*.tmp"):
-        stale.unlink()
-
-
 def _exit_with_parent() -> None:
     """In a worker: die quietly when the parent process dies, instead of printing a traceback.
 

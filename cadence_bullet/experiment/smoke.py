@@ -31,6 +31,7 @@ from cadence_bullet import folders
 from cadence_bullet.config import Preset, apply_overrides
 from cadence_bullet.experiment.plan import Plan, plan_experiment
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, atomic_write_npz
+from cadence_bullet.outputs import owned_output
 
 SMOKE_WORLD_M = 24.0
 """Side of the sliver's world, metres: at the paper's 1 m grid about 1,000 views to render and to
@@ -316,16 +317,17 @@ def run_smoke(cfg: Preset, out: str | Path | None = None, ray_address: str | Non
 
     sliver = smoke_preset(cfg)
     out = Path(out) if out is not None else Path("runs") / f"experiment-{sliver.name}"
-    out.mkdir(parents=True, exist_ok=True)
-    started = time.perf_counter()
-    rates = measure_rates(cfg, out, log)
-    record = run_experiment(sliver, out, ray_address, use_ray, log)
-    if "nav" not in rates:
-        rates["nav"] = nav_rates(record, sliver)
-        atomic_write_json(out / "rates.json", rates)
-    cost = study_cost(cfg, rates) | {"smoke_s": round(time.perf_counter() - started, 1)}
-    atomic_write_json(out / "cost.json", cost)
-    atomic_write_bytes(out / "cost.md", cost_md(cost).encode())
+    with owned_output(out, "experiment"):
+        out.mkdir(parents=True, exist_ok=True)
+        started = time.perf_counter()
+        rates = measure_rates(cfg, out, log)
+        record = run_experiment(sliver, out, ray_address, use_ray, log)
+        if "nav" not in rates:
+            rates["nav"] = nav_rates(record, sliver)
+            atomic_write_json(out / "rates.json", rates)
+        cost = study_cost(cfg, rates) | {"smoke_s": round(time.perf_counter() - started, 1)}
+        atomic_write_json(out / "cost.json", cost)
+        atomic_write_bytes(out / "cost.md", cost_md(cost).encode())
     log(f"wrote {out / 'cost.md'}: about {cost['hours_on_this_machine']:,.0f} hours on this machine, "
         f"{cost['disk_gb']['total']:,.1f} GB")
     return record | {"cost": cost}

@@ -21,6 +21,7 @@ import torch
 
 from cadence_bullet.config import ExperimentConfig, MDEConfig
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.perception.metrics import NEAR_RANGE_M
 from cadence_bullet.perception.train import evaluate, load_model, model_spec, train_mde
 
@@ -42,6 +43,7 @@ def configuration_ii(base: MDEConfig, rhos_ii: tuple[float, ...]) -> MDEConfig:
                                encoder_residuals=0, signed_head=False)
 
 
+@owns_output("mde_experiments")
 def run_experiments(dataset: str | Path, out: str | Path, base: MDEConfig, statics: tuple[int, ...] | None,
                     epochs: int, max_train_images: int, n_test: int, seed: int = 0, log=print,
                     rhos_ii: tuple[float, ...] = ExperimentConfig.rhos_ii) -> dict:

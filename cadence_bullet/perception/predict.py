@@ -12,8 +12,9 @@ import numpy as np
 import torch
 
 from cadence_bullet.data.cache import Cache, chunk_name
-from cadence_bullet.data.shards import npy_bytes, remove_stale_temp_files, run_jobs
+from cadence_bullet.data.shards import npy_bytes, run_jobs
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.perception.train import load_model, model_checksum, model_spec
 from cadence_bullet.world.grid import depth_to_cm
 
@@ -67,6 +68,7 @@ def _predict_chunk(job: tuple[int, str, str, list[str]]) -> int:
     return 1
 
 
+@owns_output("cache", arg="cache_dir")
 def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: bool = True) -> dict:
     """Write every width's predictions for every chunk not done yet (a job per chunk, run like the
     cache's own: in this process, or as Ray tasks inside ``data.shards.job_executor``); returns
@@ -76,7 +78,6 @@ def predict_into_cache(cache_dir: str | Path, model_dir: str | Path, progress: b
     spec = model_spec(model_dir)
     names = [pred_array(model_sha, r) for r in load_model(model_dir).rhos]  # in the network's order of widths
     chunk_dir = cache.folder / "chunks"
-    remove_stale_temp_files(chunk_dir)
     todo = [k for k in range(len(cache.manifest["chunks"]))
             if not _complete(chunk_dir / f"{chunk_name(k)}.model-{model_sha}.json", chunk_dir, k, names)]
     jobs = [(k, str(cache.folder.resolve()), model_sha, names) for k in todo]

@@ -20,6 +20,7 @@ from cadence_bullet import __version__
 from cadence_bullet.config import WorldConfig
 from cadence_bullet.errors import WorldSpecError
 from cadence_bullet.fsutil import atomic_write_bytes, json_bytes, npz_bytes, sha256_bytes
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.world.geometry import ground_geometry, object_geometry
 from cadence_bullet.world.grid import HOLDOUT_QUADRANT, QUADRANTS
 from cadence_bullet.world.layout import generate_objects
@@ -91,6 +92,7 @@ def build_world_files(cfg: WorldConfig, seed: int, preset: str, with_map: bool =
     return files
 
 
+@owns_output("world")
 def generate_world(cfg: WorldConfig, seed: int, preset: str, out: Path, force: bool = False) -> str:
     """Write the world folder ``out``; returns 'written' or 'exists' (valid and identical inputs).
 
@@ -98,6 +100,8 @@ def generate_world(cfg: WorldConfig, seed: int, preset: str, out: Path, force: b
         WorldSpecError: ``out`` holds a different valid world and ``force`` is not set.
     """
     out = Path(out)
+    for left in [*out.parent.glob(f".{out.name}.*.partial"), *out.parent.glob(f".{out.name}.old-*")]:
+        shutil.rmtree(left, ignore_errors=True)  # a killed generation's (this folder's lock is ours)
     if out.exists() and not force:
         try:
             data, old_cfg = validate_world_dir(out, check_hashes=True)
