@@ -8,6 +8,7 @@ from pathlib import Path
 from stable_baselines3.common.callbacks import BaseCallback, EventCallback, StopTrainingOnNoModelImprovement
 
 from cadence_bullet.data.curriculum import CurriculumSampler
+from cadence_bullet.nav.checkpoints import save_model
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import evaluate_policy
 
@@ -91,7 +92,7 @@ class ValidationCallback(EventCallback):
             self.logger.record(f"eval/{k}", summary[k])
         if summary[self.key] > self.best:
             self.best, self.bad = summary[self.key], 0
-            self.model.save(self.out / "best_model.zip")
+            save_model(self.out, "best_model.zip", self.model)
         else:
             self.bad += 1
         self.best_mean_reward = self.best

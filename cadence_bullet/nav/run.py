@@ -14,6 +14,7 @@ from pathlib import Path
 
 from cadence_bullet.config import Preset, preset_from_dict
 from cadence_bullet.errors import CadenceError, ConfigError, DatasetError
+from cadence_bullet.outputs import owns_output
 
 SCHEMA_VERSION = 2
 
@@ -175,10 +176,7 @@ def check_world_inputs(worlds: list[str | Path], ground_truth: bool, predictions
     return caches, paths
 
 
-CHECKPOINTS = {"best": "best_model.zip", "warm_start": "pretrained.zip", "last": "checkpoint.zip"}
-"""The saved models of a run folder: the best on validation, the warm start before RL, the last."""
-
-
+@owns_output("run", arg="run_dir")
 def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache", n_paths: int | None = None,
                  fallback: Preset | None = None, checkpoint: str = "best", world: str | Path | None = None,
                  paths: str | Path | None = None, agreement: bool = False, depth_rho: float | None = None,
@@ -200,6 +198,7 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
 
     from cadence_bullet.fsutil import atomic_write_json
     from cadence_bullet.nav.algorithms import load_model
+    from cadence_bullet.nav.checkpoints import CHECKPOINTS, checkpoint_record, model_file
     from cadence_bullet.nav.evaluate import evaluate_policy
 
     run = Path(run_dir)
@@ -211,14 +210,16 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     if world is not None and backend != "cache":
         raise ConfigError("evaluating on another world uses the cache backend")
     env = run_env(record, cfg, backend=backend, world=world, paths=paths, depth_rho=depth_rho, predictions=predictions)
-    name = CHECKPOINTS[checkpoint]
-    if checkpoint == "best" and not (run / name).is_file():
-        name = CHECKPOINTS["last"]
-    if not (run / name).is_file():
-        raise CadenceError(f"{run}: no {name} (the {checkpoint} model) in this run folder")
-    model = load_model(run / name, record["model_class"])
+    scored = checkpoint
+    if checkpoint == "best" and not (run / CHECKPOINTS["best"]).is_file():
+        scored = "last"  # validation never saved one: said in the file, under "scored"
+    if scored != "last" and not (run / CHECKPOINTS[scored]).is_file():
+        raise CadenceError(f"{run}: no {CHECKPOINTS[scored]} (the {checkpoint} model) in this run folder")
+    path = model_file(run, scored)
+    model = load_model(path, record["model_class"])
     summary, records = evaluate_policy(model, env, split, n_paths)
     summary["backend"] = backend
+    summary["scored"] = checkpoint_record(run, scored, path)
     if agreement:
         from cadence_bullet.nav.warm_start import expert_agreement
 

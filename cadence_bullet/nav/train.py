@@ -9,14 +9,15 @@ Q-values (``pretrained.zip``); with ``dqfd.demo_in_batch`` > 0 the demonstration
 DQfD's permanent set (a share of every batch, with the large-margin loss). The model is built by
 :func:`cadence_bullet.nav.algorithms.make_model` from ``dqn.algorithm``.
 
-Output folder: ``config.json``; ``checkpoint.zip``, ``replay_buffer.pkl`` and ``state.json`` (the
-resume point: model, replay buffer, curriculum, counters; the buffer is this run's own local file);
+Output folder: ``config.json``; ``checkpoint-*.zip``, ``replay_buffer-*.pkl`` and ``state.json``
+(the resume point, one unit: model, replay buffer, curriculum, counters; :mod:`.checkpoints`);
 ``pretrained.zip`` (the warm start: a kill before the first checkpoint resumes from it);
-``best_model.zip`` (best validation success, the warm start included); ``validation.json``;
-``test.json`` (the best model on the test paths; its summary's ``warm_start`` is the warm start's
-on the same paths); ``timing.json`` (wall seconds: pre-training and
-its phases, RL summed over resumes, test; the peak resident memory, GB); ``tb/`` (rollout/,
-train/, eval/, curriculum/).
+``best_model.zip`` (the best on validation by ``validation.select``, the warm start included);
+``files.json`` (the checksums of both); ``validation.json``; ``test.json`` (the best model on the
+test paths, or the last where validation never saved one, named with its checksum under
+``scored``; its summary's ``warm_start`` is the warm start's on the same paths); ``timing.json``
+(wall seconds: pre-training and its phases, RL summed over resumes, test; the peak resident
+memory, GB); ``tb/`` (rollout/, train/, eval/, curriculum/).
 
 RL steps ``dqn.n_envs`` envs side by side (:func:`cadence_bullet.nav.env.training_envs`), with
 ``dqn.gradient_steps`` of batch ``dqn.batch_size`` every ``dqn.train_freq`` steps of each env.
@@ -32,13 +33,16 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
+from cadence_bullet.errors import CadenceError
 from cadence_bullet.fsutil import atomic_write_json
+from cadence_bullet.nav import checkpoints
 from cadence_bullet.nav.algorithms import load_model, make_model
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
 from cadence_bullet.nav.env import CadenceNavEnv, training_envs
 from cadence_bullet.nav.evaluate import evaluate_policy
 from cadence_bullet.nav.run import check_resumable, run_record
 from cadence_bullet.nav.warm_start import collect_demonstrations, warm_start
+from cadence_bullet.outputs import owns_output
 
 
 class _Checkpoint(BaseCallback):
@@ -62,16 +66,12 @@ def peak_rss_gb() -> float:
 
 
 def save_checkpoint(out: Path, model, schedule: CurriculumSampler, validation: ValidationCallback) -> None:
-    """Model, replay buffer and state, each written to a temp name, then all renamed: a kill or a
-    full disk mid-save leaves the previous checkpoint whole (before, a failed buffer write left a
-    new model beside the old buffer and state)."""
-    model.save(out / "checkpoint.tmp.zip")
-    model.save_replay_buffer(out / "replay_buffer.tmp.pkl")
-    (out / "checkpoint.tmp.zip").replace(out / "checkpoint.zip")
-    (out / "replay_buffer.tmp.pkl").replace(out / "replay_buffer.pkl")
-    atomic_write_json(out / "state.json", {"timesteps": model.num_timesteps, "curriculum": schedule.state_dict(),
-                                           "validation": {"episodes": validation.episodes, "best": validation.best,
-                                                          "bad": validation.bad, "history": validation.history}})
+    """The resume point (model, replay buffer, curriculum, counters) as one unit
+    (:func:`cadence_bullet.nav.checkpoints.save_checkpoint`)."""
+    checkpoints.save_checkpoint(out, model, {
+        "timesteps": model.num_timesteps, "curriculum": schedule.state_dict(),
+        "validation": {"episodes": validation.episodes, "best": validation.best, "bad": validation.bad,
+                       "history": validation.history}})
 
 
 def rl_done(state: dict, cfg: Preset) -> bool:
@@ -84,12 +84,13 @@ def run_finished(out: str | Path, cfg: Preset) -> bool:
     """The run folder holds a finished run: its RL is over (:func:`rl_done`) and it was tested."""
     out = Path(out)
     try:
-        state = json.loads((out / "state.json").read_text())
-    except (OSError, ValueError):
+        state = checkpoints.read_state(out)
+    except CadenceError:
         return False
-    return (out / "test.json").is_file() and rl_done(state, cfg)
+    return state is not None and (out / "test.json").is_file() and rl_done(state, cfg)
 
 
+@owns_output("run")
 def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
                  static_rho: float = 1.0, seed: int = 0, progress: bool = False, predictions: str | None = None
                  ) -> dict:
@@ -119,16 +120,18 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     v = cfg.validation
     validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience, select=v.select)
     stopped = False
-    if (out / "checkpoint.zip").is_file() or (out / "pretrained.zip").is_file():  # resume
-        resume_rl = (out / "checkpoint.zip").is_file()
-        model = load_model(out / ("checkpoint.zip" if resume_rl else "pretrained.zip"), config["model_class"], vec)
+    checkpoints.remove_unnamed(out)  # a killed save's files
+    state = checkpoints.read_state(out)
+    if (state and "checkpoint" in state) or (out / "pretrained.zip").is_file():  # resume
+        resume_rl = bool(state and "checkpoint" in state)
+        model = load_model(checkpoints.model_file(out, "last" if resume_rl else "warm_start"), config["model_class"],
+                           vec)
         reset = not resume_rl
         if resume_rl:
-            state = json.loads((out / "state.json").read_text())
             # a run stopped early by validation is over too: it is tested again, not trained on
             stopped = rl_done(state, cfg)
             if not stopped:  # a finished run needs no buffer to be tested again
-                model.load_replay_buffer(out / "replay_buffer.pkl")
+                model.load_replay_buffer(checkpoints.replay_buffer_file(out, state))
             schedule.load_state_dict(state["curriculum"])
             v = state["validation"]
             validation.restore(v["episodes"], v["best"], v["bad"], v["history"])
@@ -141,8 +144,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
             timing["pretrain_phases_s"] = pre["phases_s"]
             config["pretrain"] = pre
             atomic_write_json(out / "config.json", config)
-            model.save(out / "pretrained.tmp.zip")
-            (out / "pretrained.tmp.zip").replace(out / "pretrained.zip")
+            checkpoints.save_model(out, "pretrained.zip", model)
     remaining = 0 if stopped else d.total_timesteps - model.num_timesteps
     resumed_without_demos = getattr(model, "demonstrations", False) is None
     if remaining > 0 and resumed_without_demos and w.demo_paths > 0 and cfg.dqfd.demo_in_batch > 0:
@@ -158,13 +160,15 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
         save_checkpoint(out, model, schedule, validation)
         timing["rl_s"] = round(timing.get("rl_s", 0.0) + time.perf_counter() - started, 1)  # over every resume
     atomic_write_json(out / "validation.json", validation.history)
-    best_zip = out / "best_model.zip"
-    best = load_model(best_zip, config["model_class"], vec) if best_zip.is_file() else model
+    scored = "best" if (out / checkpoints.CHECKPOINTS["best"]).is_file() else "last"
+    best_file = checkpoints.model_file(out, scored)
+    best = load_model(best_file, config["model_class"], vec)
     started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
+    test_summary["scored"] = checkpoints.checkpoint_record(out, scored, best_file)
     timing["test_s"] = round(time.perf_counter() - started, 1)
     if (out / "pretrained.zip").is_file():  # what RL bought over its warm start, on the same paths
-        warm = load_model(out / "pretrained.zip", config["model_class"], vec)
+        warm = load_model(checkpoints.model_file(out, "warm_start"), config["model_class"], vec)
         test_summary["warm_start"] = {k: v for k, v in evaluate_policy(warm, eval_env, "test")[0].items()
                                       if k != "success_per_level"}
     timing["peak_rss_gb"] = max(timing.get("peak_rss_gb", 0.0), peak_rss_gb())  # over every resume

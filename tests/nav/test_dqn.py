@@ -1,5 +1,4 @@
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -70,9 +69,9 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
 def test_a_run_stopped_early_by_validation_is_finished_and_tested_again_without_its_buffer(nav_data, tmp_path):
     """Before, a rerun took an early-stopped run (fewer steps than the budget) for a killed one and
     failed on its deleted replay buffer (the study deletes finished runs' buffers)."""
-    import json
 
     from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.checkpoints import drop_replay_buffer
     from cadence_bullet.nav.train import run_finished, train_policy
 
     cache, paths, cfg = nav_data
@@ -80,7 +79,8 @@ def test_a_run_stopped_early_by_validation_is_finished_and_tested_again_without_
                                 "validation": {"patience": 1, "val_every_episodes": 2}})
     r = train_policy(cache, paths, tmp_path / "run", cfg, "ground_truth", seed=0)
     assert r["timesteps"] < 5000 and run_finished(tmp_path / "run", cfg)  # stopped at its second validation
-    (tmp_path / "run" / "replay_buffer.pkl").unlink()
+    drop_replay_buffer(tmp_path / "run")
+    assert not list((tmp_path / "run").glob("replay_buffer-*.pkl"))
     again = train_policy(cache, paths, tmp_path / "run", cfg, "ground_truth", seed=0)
     assert again["timesteps"] == r["timesteps"] and again["test"]["success_rate"] == r["test"]["success_rate"]
     assert json.loads((tmp_path / "run" / "state.json").read_text())["timesteps"] == r["timesteps"]
@@ -91,16 +91,18 @@ def test_a_run_stopped_early_by_validation_is_finished_and_tested_again_without_
 def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     """The pieces work together on the tiny preset (not that it learns): curriculum pushed to the
     env, validation, checkpoints, best model, test evaluation; a rerun resumes at the end."""
-    import json
 
     from cadence_bullet.config import apply_overrides
+    from cadence_bullet.nav.checkpoints import drop_replay_buffer
     from cadence_bullet.nav.train import train_policy
 
     cache, paths, cfg = nav_data
     r = train_policy(cache, paths, tmp_path / "run", cfg, "adaptive", seed=0)
     assert r["timesteps"] >= cfg.dqn.total_timesteps and r["validations"] >= 1
-    for f in ("checkpoint.zip", "replay_buffer.pkl", "state.json", "best_model.zip", "test.json", "validation.json"):
+    for f in ("state.json", "best_model.zip", "files.json", "test.json", "validation.json"):
         assert (tmp_path / "run" / f).is_file(), f
+    assert len(list((tmp_path / "run").glob("checkpoint-*.zip"))) == 1  # the superseded ones removed
+    assert len(list((tmp_path / "run").glob("replay_buffer-*.pkl"))) == 1
     test = json.loads((tmp_path / "run" / "test.json").read_text())
     assert test["summary"]["paths"] == 40 and 0.0 <= test["summary"]["success_rate"] <= 1.0
     rec = test["paths"][0]
@@ -110,7 +112,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     longer = apply_overrides(cfg, {"dqn": {"total_timesteps": 800}})
     r2 = train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)  # resumes from 600
     assert 800 <= r2["timesteps"] < 1200
-    (tmp_path / "run" / "replay_buffer.pkl").unlink()  # a finished run is tested again without its buffer
+    drop_replay_buffer(tmp_path / "run")  # a finished run is tested again without its buffer
     assert train_policy(cache, paths, tmp_path / "run", longer, "adaptive", seed=0)["timesteps"] == r2["timesteps"]
     timing = json.loads((tmp_path / "run" / "timing.json").read_text())
     assert timing["pretrain_s"] > 0 and timing["rl_s"] > 0 and timing["test_s"] > 0
@@ -123,7 +125,7 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
 
     early = tmp_path / "early"
     early.mkdir()
-    for f in ("config.json", "pretrained.zip"):
+    for f in ("config.json", "pretrained.zip", "files.json"):
         shutil.copy(tmp_path / "run" / f, early / f)
     pre = json.loads((early / "config.json").read_text())["pretrain"]
     assert pre["transitions"] > 0 and len(pre["dagger"]) == cfg.warm_start.dagger_rounds
@@ -403,7 +405,6 @@ def test_validation_keeps_the_best_including_the_start_and_stops_after_patience(
 def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     """Trained with non-default widths on tiny, the run is evaluated, reported and resumed with no
     --preset: the evaluation reproduces the run's own test results exactly, widths decoded right."""
-    import json
 
     from cadence_bullet.cli import main
 
@@ -424,7 +425,8 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     assert again["paths"] == own["paths"] and {r for p in own["paths"] for r in p["rhos"]} <= {1.0, 0.25, 0.0}
     assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 0
     before_rl = json.loads((run / "eval_test_warm_start.json").read_text())["summary"]
-    assert {k: v for k, v in before_rl.items() if k not in ("backend", "success_per_level")} == warm
+    assert {k: v for k, v in before_rl.items() if k not in ("backend", "success_per_level", "scored")} == warm
+    assert before_rl["scored"]["file"] == "pretrained.zip" and again["summary"]["scored"]["checkpoint"] == "best"
     (run / "pretrained.zip").rename(tmp_path / "kept.zip")  # a run without a warm start: one line, exit 2
     capsys.readouterr()
     assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 2
@@ -432,6 +434,15 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     (tmp_path / "kept.zip").rename(run / "pretrained.zip")
     assert main(["evaluate", "--run", str(run), "--depth-rho", "0.5"]) == 2  # adaptive: it picks its widths
     assert "chooses its own" in capsys.readouterr().err
+    best = (run / "best_model.zip").read_bytes()
+    (run / "best_model.zip").write_bytes(best[:-100])  # truncated, or replaced by anyone: a run folder is code
+    assert main(["evaluate", "--run", str(run)]) == 2
+    assert "best_model.zip: does not match the checksum its run recorded" in capsys.readouterr().err
+    (run / "best_model.zip").unlink()  # no best model: the last checkpoint, and the file says so
+    assert main(["evaluate", "--run", str(run)]) == 0
+    scored = json.loads((run / "eval_test.json").read_text())["summary"]["scored"]
+    assert scored["checkpoint"] == "last" and scored["file"].startswith("checkpoint-")
+    (run / "best_model.zip").write_bytes(best)
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
@@ -441,7 +452,6 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
 def test_a_policy_sees_the_predictions_it_names_and_keeps_them_on_resume(nav_data, tmp_path, capsys):
     """Two networks' predictions in one cache: --predictions picks the older one over the latest, and
     a resumed run keeps the predictions it was trained on; a name the cache lacks is one clear line."""
-    import json
     import shutil
 
     from cadence_bullet.cli import main
@@ -567,18 +577,18 @@ def test_checkpoints_fall_every_n_transitions_whatever_the_env_count(tmp_path, m
 def test_a_checkpoint_that_fails_mid_save_leaves_the_previous_one_whole(tmp_path):
     """A full disk while the replay buffer is written (it happened: 1.4 GB a quick buffer) must not
     leave a new model beside the old buffer and state."""
-    from cadence_bullet.nav import train
+    from cadence_bullet.nav import checkpoints, train
 
     class Model:
         num_timesteps = 100
 
-        def save(self, path):
-            Path(path).write_text(f"model {self.num_timesteps}")
+        def save(self, f):
+            f.write(f"model {self.num_timesteps}".encode())
 
-        def save_replay_buffer(self, path):
+        def save_replay_buffer(self, f):
             if self.num_timesteps > 100:
                 raise OSError(28, "No space left on device")
-            Path(path).write_text(f"buffer {self.num_timesteps}")
+            f.write(f"buffer {self.num_timesteps}".encode())
 
     schedule = SimpleNamespace(state_dict=lambda: {})
     validation = SimpleNamespace(episodes=0, best=0.0, bad=0, history=[])
@@ -587,9 +597,12 @@ def test_a_checkpoint_that_fails_mid_save_leaves_the_previous_one_whole(tmp_path
     model.num_timesteps = 200
     with pytest.raises(OSError):
         train.save_checkpoint(tmp_path, model, schedule, validation)
-    assert (tmp_path / "checkpoint.zip").read_text() == "model 100"
-    assert (tmp_path / "replay_buffer.pkl").read_text() == "buffer 100"
-    assert json.loads((tmp_path / "state.json").read_text())["timesteps"] == 100
+    state = checkpoints.read_state(tmp_path)
+    assert state["timesteps"] == 100
+    assert checkpoints.model_file(tmp_path, "last").read_text() == "model 100"
+    assert checkpoints.replay_buffer_file(tmp_path, state).read_text() == "buffer 100"
+    checkpoints.remove_unnamed(tmp_path)  # the failed save's model, never named by state.json
+    assert sorted(f.name for f in tmp_path.iterdir()) == sorted([*state["checkpoint"]["sha256"], "state.json"])
 
 
 def test_factorised_head_sums_value_motion_and_width_in_the_env_action_order(nav_data, tmp_path):
@@ -773,7 +786,6 @@ def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_pat
     """--depth-rho flies a policy trained on the rendered depth on the network's estimate at one
     width, its map built from that estimate (by its own rule, or by --map-occupancy's); a width the
     cache has no predictions of, and an adaptive run, are one line each, exit 2, nothing written."""
-    import json
 
     from cadence_bullet.cli import main
 
@@ -799,7 +811,6 @@ def test_a_ground_truth_map_policy_flies_on_the_networks_depth(nav_data, tmp_pat
 def test_width_context_replays_an_adaptive_map_policys_flights(nav_data, tmp_path, capsys):
     """cadence evaluate --width-context replays the evaluated flights and bins every step's width by
     its context; a flight that no longer replays as recorded is one clear error."""
-    import json
 
     from cadence_bullet.analysis.width_context import width_context
     from cadence_bullet.cli import main
