@@ -2,8 +2,9 @@
 
 :func:`paper_claims` turns the headline table (:func:`cadence_bullet.analysis.report.headline`),
 the path-union analysis and the depth networks' test metrics into one verdict per claim: the
-paper's number, ours, and whether it held. :func:`study_page` writes them with the report's
-tables and figures as ``claims.md`` and a self-contained ``index.html``.
+paper's number, ours with its 95 % interval over seeds, and held, contradicted or
+inconclusive. :func:`study_page` writes them with the report's tables and figures as
+``claims.md`` and a self-contained ``index.html``.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import html
 from pathlib import Path
 
 from cadence_bullet.analysis.report import PAPER_HEADLINE
+from cadence_bullet.analysis.stats import verdict
 from cadence_bullet.fsutil import atomic_write_bytes
 
 _NAV_CLAIMS = (  # (measure, the claim, the sign that holds it)
@@ -22,21 +24,33 @@ _NAV_CLAIMS = (  # (measure, the claim, the sign that holds it)
     ("acquisitions", "CADENCE acquires fewer camera images per path", -1),
     ("power", "CADENCE's mean power while inferring is lower", -1),
 )
+_PRICED = ("energy", "latency", "power")
+"""Measures that are the energy profile's table times the widths a policy chose, not measurements."""
 
 
 def _verdict(ok: bool | None) -> str:
-    return "n/a" if ok is None else ("held" if ok else "did not hold")
+    return "n/a" if ok is None else ("held" if ok else "contradicted")
 
 
-def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict]) -> list[dict]:
+def _interval(iv: list[float] | None, unit: str) -> str:
+    return "one seed: no interval" if iv is None else f"95 % interval [{iv[0]:+.1f}, {iv[1]:+.1f}]{unit}"
+
+
+def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict], profile: str = "") -> list[dict]:
     """One dict per claim: ``claim``, ``paper`` (its number or statement), ``here`` (ours, in
-    words with the numbers), ``verdict`` ('held', 'did not hold' or 'n/a' where the study lacks
-    the policies or networks to test it).
+    words with the numbers), ``verdict``.
+
+    A navigation claim's verdict comes from the 95 % Welch t interval over seeds of the
+    difference (:mod:`cadence_bullet.analysis.stats`): 'held' (the interval on the claimed side of
+    zero), 'contradicted' (on the other), 'inconclusive' (it spans zero, or one seed); 'n/a' where
+    the study lacks the policies or networks to test it. The depth networks' claims compare single
+    trained networks (no seeds): 'held' or 'contradicted' by the sign alone, and say so.
 
     Args:
         headline: the headline table (per policy; adaptive ones with ``vs_largest_static``).
         path_union: :func:`cadence_bullet.analysis.report.path_union_saturation`'s result.
         depth: per depth network (slim-I, slim-II, static-A) its ``metrics.json`` (``test`` by width).
+        profile: the energy profile that priced the runs (named in the priced claims).
     """
     claims = []
     adaptive = {name: v for name, v in headline.items() if "vs_largest_static" in v}
@@ -45,30 +59,37 @@ def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict]) -> li
             claims.append({"claim": claim, "paper": f"{PAPER_HEADLINE[measure]:+.2f} %", "here": "no adaptive and "
                            "static policies to compare", "verdict": "n/a"})
         for name, v in adaptive.items():
-            change = v["vs_largest_static"][measure]
-            extra = ""
+            vs = v["vs_largest_static"]
+            change, iv = vs[measure], (vs.get("interval") or {}).get(measure)
             if measure == "success":
-                other = headline[v["vs_largest_static"]["against"]]["success"]
-                sd = max(v["success"]["sd"], other["sd"])
-                points = v["vs_largest_static"]["success_points"]
-                spread = (f"the larger seed sd {100 * sd:.1f} points" if min(v["success"]["seeds"], other["seeds"]) > 1
-                          else "one seed: no spread measured")
-                extra = f" ({points:+.1f} points; {spread})"
-            claims.append({"claim": f"{claim} ({name} against {v['vs_largest_static']['against']})",
-                           "paper": f"{PAPER_HEADLINE[measure]:+.2f} %",
-                           "here": "n/a" if change is None else f"{change:+.1f} %{extra}",
-                           "verdict": _verdict(None if change is None else change * sign > 0)})
-    seeds = path_union.get("seeds", {}) if path_union else {}
-    gains = []
-    for curves in seeds.values():
-        greedy = curves["greedy"]
-        gains.append((greedy[0][1], greedy[-1][1]))
-    claims.append({"claim": "static networks of different sizes solve different paths: their union solves more "
-                            "than the best single static policy (the paper's motive for adapting)",
-                   "paper": "the union grows until alpha 32 (descending); greedy {256, 8, 4}",
-                   "here": "; ".join(f"best single {a}, union {b} of {path_union['paths']}" for a, b in gains)
-                           or "fewer than two static policies",
-                   "verdict": _verdict(all(b > a for a, b in gains) if gains else None)})
+                here = (f"{vs['success_points']:+.1f} points "
+                        f"({_interval((vs.get('interval') or {}).get('success_points'), ' points')})")
+                iv = (vs.get("interval") or {}).get("success_points")
+            else:
+                here = "n/a" if change is None else f"{change:+.1f} % ({_interval(iv, ' %')})"
+            if measure in _PRICED:
+                here += (f"; priced, not measured: the {profile or 'energy profile'}'s table times the widths "
+                         "chosen")
+            claims.append({"claim": f"{claim} ({name} against {vs['against']})",
+                           "paper": f"{PAPER_HEADLINE[measure]:+.2f} %", "here": here,
+                           "verdict": "n/a" if change is None else verdict(iv, sign)})
+    null = (path_union or {}).get("random")
+    if null:
+        lo, hi = null["null_95"]
+        obs = null["observed_mean"]
+        here = (f"union of all {len(next(iter(path_union['seeds'].values()))['greedy'])} static policies "
+                f"{obs:.1f} of {path_union['paths']} paths (mean over seeds); policies solving as many paths at "
+                f"random: {null['null_mean']:.1f}, 95 % of draws in [{lo:.1f}, {hi:.1f}]")
+        claims.append({"claim": "static networks of different sizes solve different paths: their union solves more "
+                                "paths than the same policies would solving paths at random (a union beats the "
+                                "best single policy by construction, so that is no test)",
+                       "paper": "the union grows until alpha 32 (descending); greedy {256, 8, 4}",
+                       "here": here,
+                       "verdict": "held" if obs > hi else ("contradicted" if obs < lo else "inconclusive")})
+    else:
+        claims.append({"claim": "static networks of different sizes solve different paths",
+                       "paper": "the union grows until alpha 32 (descending); greedy {256, 8, 4}",
+                       "here": "fewer than two static policies", "verdict": "n/a"})
     slim_i, slim_ii = depth.get("slim-I"), depth.get("slim-II")
     static = {int(k.split("-")[1]): v for k, v in depth.items() if k.startswith("static-")}
     if slim_i is not None and static:
@@ -79,14 +100,14 @@ def paper_claims(headline: dict, path_union: dict, depth: dict[str, dict]) -> li
                        "paper": "slimmable networks beat static ones at their largest size (test R2)",
                        "here": f"R2 {a['r2']:.4f} against {b['r2']:.4f}; AbsRel {a['abs_rel']:.3f} against "
                                f"{b['abs_rel']:.3f}",
-                       "verdict": _verdict(a["r2"] >= b["r2"])})
+                       "verdict": _verdict(a["r2"] >= b["r2"]) + " (one network each: no interval)"})
     if slim_i is not None and slim_ii is not None:
         a, b = slim_i["test"]["1"], slim_ii["test"]["1"]
         claims.append({"claim": "a wider width range (configuration II) costs accuracy at full width",
                        "paper": "wider rho ranges and more rho values cost accuracy",
                        "here": f"R2 at rho 1: configuration II {b['r2']:.4f}, I {a['r2']:.4f}; AbsRel "
                                f"{b['abs_rel']:.3f} against {a['abs_rel']:.3f}",
-                       "verdict": _verdict(b["r2"] < a["r2"])})
+                       "verdict": _verdict(b["r2"] < a["r2"]) + " (one network each: no interval)"})
     return claims
 
 

@@ -32,23 +32,38 @@ from pathlib import Path
 
 import numpy as np
 
+from cadence_bullet.analysis.stats import random_union, welch_interval
 from cadence_bullet.config import Preset
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.outputs import owns_output
 
 
 def _network(config: dict) -> dict | None:
     """The depth network whose predictions a run saw, as its first cache records it (``alpha``,
-    ``rhos``); None for ground truth or where the cache is gone."""
+    ``rhos``); None for a ground-truth run.
+
+    Raises:
+        DatasetError: the run saw predictions but its cache's manifest is gone, unreadable or no
+            longer records that network (grouping it under a default size would move it into
+            another policy's row and change every headline percentage).
+    """
     sha = (config.get("inputs") or {}).get("predictions")
     cache = config.get("cache")
     cache = cache[0] if isinstance(cache, list) else cache
-    if sha is None or cache is None:
+    if sha is None:
         return None
+    manifest = Path(cache) / "manifest.json"
     try:
-        return json.loads((Path(cache) / "manifest.json").read_text())["predictions"][sha]
-    except (OSError, ValueError, KeyError):
-        return None
+        return json.loads(manifest.read_text())["predictions"][sha]
+    except FileNotFoundError:
+        raise DatasetError(f"{manifest}: missing (the cache this run's predictions came from; rebuild it with "
+                           "cadence cache and cadence mde predict)") from None
+    except ValueError as e:
+        raise DatasetError(f"{manifest}: not valid JSON ({e})") from None
+    except KeyError:
+        raise DatasetError(f"{manifest}: records no predictions {sha[:12]} (the network this run saw; re-predict "
+                           "it with cadence mde predict)") from None
 
 
 def _load_run(run: Path) -> dict:
@@ -348,6 +363,10 @@ def _by_policy(runs: list[dict]) -> dict[str, list[dict]]:
     return groups
 
 
+def _scaled(interval: tuple[float, float] | None, factor: float | None) -> list[float] | None:
+    return None if interval is None or factor is None else [interval[0] * factor, interval[1] * factor]
+
+
 def headline(runs: list[dict]) -> dict:
     """The paper's headline table from test summaries, runs of one policy (mode, static width,
     adaptive widths) pooled over their seeds.
@@ -355,10 +374,12 @@ def headline(runs: list[dict]) -> dict:
     Per policy: ``success`` (test success rate), ``acquisitions`` (camera acquisitions per path),
     ``latency`` (ms per depth inference: the paths' latency over their acquisitions), ``power``
     (W while inferring: energy over latency, mJ / ms), ``energy`` (mJ of depth inference per
-    path); each as ``{"mean", "sd", "seeds"}`` (population sd over the seeds). Each adaptive policy
-    also gets ``vs_largest_static``: the percent change of each mean against the static policy
-    of the largest network size (``against``; at equal size a separately trained static network
-    before the slimmable one held at rho 1; success also in points, ``success_points``), beside
+    path); each as ``{"mean", "sd", "seeds", "values"}`` (population sd over the seeds; one value
+    per seed). Each adaptive policy also gets ``vs_largest_static``: the percent change of each
+    mean against the static policy of the largest network size (``against``; at equal size a
+    separately trained static network before the slimmable one held at rho 1; success also in
+    points, ``success_points``), with its 95 % Welch t interval over seeds under ``interval``
+    (:func:`cadence_bullet.analysis.stats.welch_interval`; None with one seed), beside
     :data:`PAPER_HEADLINE`.
 
     Args:
@@ -379,8 +400,8 @@ def headline(runs: list[dict]) -> dict:
         size, static_net = _static_size(members[0]) if mode == "static" else (0.0, False)
         table[name] = {"mode": mode, "static_rho": rho, "size": size, "static_network": static_net,
                        "runs": [r["name"] for r in members if "name" in r],
-                       **{m: {"mean": float(np.mean(v)), "sd": float(np.std(v)), "seeds": len(v)}
-                          for m, v in per_seed.items()}}
+                       **{m: {"mean": float(np.mean(v)), "sd": float(np.std(v)), "seeds": len(v),
+                              "values": [float(x) for x in v]} for m, v in per_seed.items()}}
     static = [n for n, v in table.items() if v["mode"] == "static"]
     if static:
         against = max(static, key=lambda n: (table[n]["size"], table[n]["static_network"]))
@@ -391,6 +412,12 @@ def headline(runs: list[dict]) -> dict:
                                               if largest[m]["mean"] else None) for m in _MEASURES}
                 v["vs_largest_static"]["success_points"] = 100.0 * (v["success"]["mean"] - largest["success"]["mean"])
                 v["vs_largest_static"]["against"] = against
+                # 95 % Welch t intervals of the same changes (None with a single seed on either side)
+                v["vs_largest_static"]["interval"] = {
+                    m: _scaled(welch_interval(v[m]["values"], largest[m]["values"]),
+                               100.0 / largest[m]["mean"] if largest[m]["mean"] else None) for m in _MEASURES}
+                v["vs_largest_static"]["interval"]["success_points"] = _scaled(
+                    welch_interval(v["success"]["values"], largest["success"]["values"]), 100.0)
     return table
 
 
@@ -401,7 +428,13 @@ def path_union_saturation(runs: list[dict]) -> dict:
 
     Per seed the policies' runs of that seed are compared (a path is its world and index);
     returns ``{"seeds": {seed: {"descending": [(policy, union size), ...], "greedy": [...]}},
-    "paths": test paths}``, or an empty dict with fewer than two static policies.
+    "paths": test paths, "random": ...}``, or an empty dict with fewer than two static policies.
+
+    ``random`` is the null that the claim "they solve different paths" is judged against: the
+    union over seeds (``observed_mean``) beside what it would be if each policy solved as many
+    paths as it does, at random (:func:`cadence_bullet.analysis.stats.random_union`, 2,000 draws:
+    ``null_mean`` and the central 95 %, ``null_95``). A union beats the best single policy by
+    construction; it beats the null only where the policies' solved paths overlap less than chance.
     """
     static = {name: m for name, m in _by_policy(runs).items() if m[0]["mode"] == "static"}
     if len(static) < 2:
@@ -412,6 +445,7 @@ def path_union_saturation(runs: list[dict]) -> dict:
             seed = int(r["config"].get("seed", 0))
             solved.setdefault(seed, {})[name] = {(p.get("world"), p["path"]) for p in r["paths"] if p["success"]}
     out = {"seeds": {}, "paths": len(next(iter(static.values()))[0]["paths"])}
+    observed, null = [], []
     for seed, sets in sorted(solved.items()):
         if len(sets) < 2:
             continue
@@ -426,6 +460,12 @@ def path_union_saturation(runs: list[dict]) -> dict:
             union |= left.pop(name)
             greedy.append((name, len(union)))
         out["seeds"][seed] = {"descending": descending, "greedy": greedy}
+        observed.append(len(union))
+        null.append(random_union([len(v) for v in sets.values()], out["paths"], seed=seed))
+    if observed:
+        pooled = np.mean(null, axis=0)  # per draw, the mean over seeds: the null of the seeds' mean union
+        out["random"] = {"observed_mean": float(np.mean(observed)), "null_mean": float(pooled.mean()),
+                         "null_95": [float(np.percentile(pooled, 2.5)), float(np.percentile(pooled, 97.5))]}
     return out
 
 
@@ -480,6 +520,7 @@ def _table(runs: list[dict], base: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+@owns_output("report")
 def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None = None) -> dict:
     """Write the figures, report.json and report.md for ``run_dirs`` into ``out``; returns the
     report (per run: label, test summary, best validation; baselines; the adaptive policy's

@@ -20,6 +20,7 @@ from cadence_bullet.config import Preset, preset_from_dict
 from cadence_bullet.errors import CadenceError, DatasetError
 from cadence_bullet.experiment.plan import Plan, plan_experiment
 from cadence_bullet.fsutil import atomic_write_json
+from cadence_bullet.outputs import owned_output
 
 
 def _data_stages(plan: Plan, log) -> None:
@@ -78,6 +79,7 @@ def run_trial(spec: dict) -> dict:
     resume needs it, and 33 quick runs would keep 46 GB)."""
     import torch
 
+    from cadence_bullet.nav.checkpoints import drop_replay_buffer
     from cadence_bullet.nav.run import check_world_inputs
     from cadence_bullet.nav.train import run_finished, train_policy
 
@@ -90,7 +92,7 @@ def run_trial(spec: dict) -> dict:
         one = len(caches) == 1
         train_policy(caches[0] if one else caches, paths[0] if one else paths, run, cfg, spec["mode"],
                      static_rho=spec["static_rho"], seed=spec["seed"], predictions=spec["predictions"])
-    (run / "replay_buffer.pkl").unlink(missing_ok=True)
+    drop_replay_buffer(run)
     s = json.loads((run / "test.json").read_text())["summary"]
     return {"success_rate": s["success_rate"], "mean_energy_mJ": s["mean_energy_mJ"],
             "seconds": round(time.perf_counter() - started, 1)}
@@ -109,9 +111,10 @@ def run_experiment(cfg: Preset, out: str | Path | None = None, ray_address: str 
         failed trial named, with its error's last line).
     """
     plan = plan_experiment(cfg, out)
-    plan.out.mkdir(parents=True, exist_ok=True)
     ray = None
     with contextlib.ExitStack() as stack:
+        stack.enter_context(owned_output(plan.out, "experiment"))
+        plan.out.mkdir(parents=True, exist_ok=True)
         if use_ray:
             from cadence_bullet.experiment.cluster import import_ray, start_ray
 
@@ -138,13 +141,20 @@ def _depth_figures(plan: Plan, depth: dict[str, dict]) -> None:
 
 def _energy_tables(cfg: Preset) -> list[tuple[str, str]]:
     """Table I under the shipped Jetson profile, the study's profile, and the local one where one
-    was measured (runs/energy/local-cpu.json, as make demo writes it)."""
+    was measured (runs/energy/local-cpu.json, as make demo writes it), each headed by the file it
+    came from and that file's sha256 (the local one is whatever lies in the working directory)."""
     from cadence_bullet.energy.profile import load_profile
+    from cadence_bullet.fsutil import sha256_file
 
     names = dict.fromkeys(["jetson-orin-nano", cfg.energy.profile])
     if Path("runs/energy/local-cpu.json").is_file():
         names["runs/energy/local-cpu.json"] = None
-    return [(f"Energy profile: {name}", load_profile(name).table_md()) for name in names]
+    tables = []
+    for name in names:
+        profile = load_profile(name)
+        tables.append((f"Energy profile: {name} (its file's sha256 {sha256_file(Path(profile.path))[:16]})",
+                       profile.table_md()))
+    return tables
 
 
 def _setup(plan: Plan) -> str:
@@ -218,7 +228,7 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     depth = {m.name: {**json.loads((m.folder / "metrics.json").read_text()), "alpha": m.mde.alpha,
                       "priced_size": {f"{r:g}": model_spec(m.folder).priced_size(r) for r in m.mde.rhos}}
              for m in plan.models}
-    claims = paper_claims(report["headline"], report["path_union"], depth)
+    claims = paper_claims(report["headline"], report["path_union"], depth, cfg.energy.profile)
     record["claims"] = claims
     if plan.models:
         _depth_figures(plan, depth)

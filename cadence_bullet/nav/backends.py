@@ -113,7 +113,13 @@ class CacheBackend(_Perception):
                               "(run cadence mde predict first)")
         else:
             self.alpha = preds[self.model_sha]["alpha"]
-        self._init_perception(cfg, ground_truth, {} if ground_truth else preds[self.model_sha].get("priced_size"))
+            if "priced_size" not in preds[self.model_sha]:
+                # priced at alpha * rho it would disagree with the live backend (which prices the
+                # network's real multiply-accumulates) on the energy of the same policy
+                raise DatasetError(f"{cache_dir}: its predictions {self.model_sha[:12]} record no priced sizes "
+                                   f"(predicted by an older cadence-bullet); re-predict them: cadence mde predict "
+                                   f"--model {preds[self.model_sha].get('model', 'MODEL')} --cache {cache_dir}")
+        self._init_perception(cfg, ground_truth, {} if ground_truth else preds[self.model_sha]["priced_size"])
         self._maps: dict[tuple[int, float], np.ndarray] = {}
 
     def move(self, ix: int, iy: int, heading: int, action: int) -> tuple[int, int, int, str | None]:

@@ -32,6 +32,7 @@ from cadence_bullet.config import DEPTH_LOSSES, MDEConfig
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.malloc import retain_freed_memory
+from cadence_bullet.outputs import owns_output
 from cadence_bullet.perception.metrics import DepthMetrics
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size, resolve_activation
 from cadence_bullet.perception.slim import calibrate_batch_norm
@@ -252,6 +253,7 @@ def world_splits(datasets: str | Path | list[str | Path] | tuple[str | Path, ...
     return (parts[0] if len(parts) == 1 else torch.utils.data.ConcatDataset(parts)), parts
 
 
+@owns_output("model")
 def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEConfig, seed: int = 0,
               progress: bool = True, log=print) -> dict:
     """Train (or resume training) into ``out`` on one data set or on several (their train splits
@@ -441,12 +443,14 @@ def load_model(folder: str | Path) -> SlimmableDepthNet:
     return net.eval()
 
 
+@owns_output("model", arg="model_dir")
 def evaluate_model(model_dir: str | Path, dataset: str | Path | None = None) -> dict:
     """Metrics per width on the test split of ``dataset`` and on its hold-out-quadrant part.
 
     The model's own data set (the default) is written to the model folder's ``metrics.json``;
     another one (an unseen world's) to ``metrics-DATASET.json`` beside it, DATASET the data set
-    folder's name. The returned dict says where under ``written_to``.
+    folder's name; either names what it scored under ``inputs`` (the sha256 of the weights and of
+    the data set's manifest). The returned dict says where under ``written_to``.
     """
     from cadence_bullet.data.dataset import RGBDDataset
     from cadence_bullet.world.grid import in_holdout
@@ -460,8 +464,12 @@ def evaluate_model(model_dir: str | Path, dataset: str | Path | None = None) -> 
         own = None
     ds = RGBDDataset(own if dataset is None else dataset, "test")
     holdout = lambda pose: in_holdout(pose[:, 0], pose[:, 1])  # noqa: E731 (pose: (N, 5) x, y, z, yaw, pitch)
+    # the inputs it scored, by checksum: the weights, and the data set's manifest (which holds
+    # every shard's checksum)
+    inputs = {"weights_sha256": sha256_file(Path(model_dir) / "best.safetensors"),
+              "dataset_manifest_sha256": sha256_file(ds.folder / "manifest.json")}
     metrics = {"test": evaluate(net, ds), "holdout_quadrant": evaluate(net, ds, where=holdout),
-               "dataset": str(ds.folder), "n_test": len(ds)}
+               "dataset": str(ds.folder), "n_test": len(ds), "inputs": inputs}
     is_own = own is not None and ds.folder.resolve() == own.resolve()
     path = Path(model_dir) / ("metrics.json" if is_own else f"metrics-{ds.folder.name}.json")
     atomic_write_json(path, metrics)

@@ -23,7 +23,9 @@ def test_headline_pools_seeds_and_compares_with_the_largest_static_width():
     table = headline(runs)
     assert set(table) == {"static rho 1", "static rho 0.5", "adaptive 1/0.5/0", "ground-truth depth"}
     static, adaptive = table["static rho 1"], table["adaptive 1/0.5/0"]
-    assert static["success"] == pytest.approx({"mean": 0.35, "sd": 0.05, "seeds": 2})
+    assert {k: v for k, v in static["success"].items() if k != "values"} == pytest.approx(
+        {"mean": 0.35, "sd": 0.05, "seeds": 2})
+    assert static["success"]["values"] == [0.40, 0.30]
     assert static["latency"]["mean"] == pytest.approx(10.0)  # 500 ms over 50 inferences
     assert static["power"]["mean"] == pytest.approx(20.0)  # 10,000 mJ over 500 ms
     assert adaptive["latency"]["mean"] == pytest.approx((5.0 + 5.0) / 2)
@@ -113,22 +115,48 @@ def test_static_networks_are_their_own_policies_and_the_largest_one_is_compared_
     assert [n for n, _ in descending] == ["static network 64", "static rho 1", "static network 32", "static rho 0.5"]
 
 
-def test_each_claim_of_the_paper_gets_a_verdict_from_the_numbers():
+def test_each_claim_of_the_paper_gets_a_verdict_from_its_interval_over_seeds():
+    """Three seeds a side: energy far apart (held), success 0.38 against 0.40 with a spread of 0.1
+    (inconclusive: the interval spans zero), acquisitions higher by far (contradicted)."""
     from cadence_bullet.analysis.claims import claims_md, paper_claims
 
-    runs = [_run("static", 0, 0.40, 50, 500, 10_000), _run("adaptive", 0, 0.38, 40, 200, 2_000)]
-    union = {"paths": 10, "seeds": {0: {"greedy": [("a", 4), ("b", 6)], "descending": []}}}
+    runs = [_run("static", s, 0.40 + d, 50 + d, 500, 10_000 + 100 * s) for s, d in enumerate((-0.1, 0.0, 0.1))]
+    runs += [_run("adaptive", s, 0.38 + d, 60 + d, 200, 2_000 + 100 * s) for s, d in enumerate((-0.1, 0.0, 0.1))]
+    union = {"paths": 10, "seeds": {0: {"greedy": [("a", 4), ("b", 6)], "descending": []}},
+             "random": {"observed_mean": 6.0, "null_mean": 6.6, "null_95": [6.0, 7.0]}}
     depth = {"slim-I": {"test": {"1": {"r2": 0.95, "abs_rel": 0.2}}},
              "slim-II": {"test": {"1": {"r2": 0.96, "abs_rel": 0.19}}},
              "static-64": {"test": {"1": {"r2": 0.94, "abs_rel": 0.21}}}}
-    claims = {c["claim"].split(" (")[0]: c for c in paper_claims(headline(runs), union, depth)}
+    claims = {c["claim"].split(" (")[0]: c for c in paper_claims(headline(runs), union, depth, "jetson-orin-nano")}
     verdict = {k: c["verdict"] for k, c in claims.items()}
     energy = "CADENCE spends less depth-network energy per path than the largest static pipeline"
-    assert verdict[energy] == "held" and claims[energy]["here"] == "-80.0 %"
-    assert verdict["CADENCE navigates more accurately"] == "did not hold"  # 0.38 against 0.40
-    assert verdict["CADENCE acquires fewer camera images per path"] == "held"
-    assert sum(v == "held" for v in verdict.values()) == 6  # + latency, power, the union (4 -> 6), slim >= static
-    assert verdict["a wider width range"] == "did not hold"  # configuration II scored higher
-    assert "best single 4, union 6 of 10" in claims_md(list(claims.values()))
-    no_static = paper_claims(headline(runs[1:]), {}, {})
+    # 2,100 against 10,100 mJ
+    assert verdict[energy] == "held" and claims[energy]["here"].startswith("-79.2 % (95 % interval [")
+    assert "priced, not measured: the jetson-orin-nano's table" in claims[energy]["here"]
+    assert verdict["CADENCE navigates more accurately"] == "inconclusive"  # -2 points, seed sd 10 points
+    assert verdict["CADENCE acquires fewer camera images per path"] == "contradicted"  # 60 against 50, sd 0.1
+    assert verdict["static networks of different sizes solve different paths: their union solves more paths than "
+                   "the same policies would solving paths at random"] == "inconclusive"  # 6.0 inside [6, 7]
+    assert verdict["a wider width range"].startswith("contradicted")  # configuration II scored higher
+    assert "policies solving as many paths at random: 6.6" in claims_md(list(claims.values()))
+    one_seed = paper_claims(headline([runs[0], runs[3]]), {}, {})
+    assert {c["verdict"] for c in one_seed if "energy" in c["claim"]} == {"inconclusive"}  # no spread: no interval
+    no_static = paper_claims(headline(runs[3:]), {}, {})
     assert {c["verdict"] for c in no_static} == {"n/a"}
+
+
+def test_the_path_union_is_judged_against_random_paths_of_the_same_counts():
+    """Two policies that solve disjoint halves beat the null (random halves overlap by about a
+    quarter); two that solve the same paths fall below it."""
+    from cadence_bullet.analysis.report import path_union_saturation
+
+    def static(rho: float, solved: set) -> dict:
+        paths = [{"world": "w", "path": i, "success": i in solved} for i in range(40)]
+        return {"name": f"s{rho:g}", "mode": "static", "config": {"static_rho": rho, "seed": 0}, "paths": paths,
+                "summary": {}}
+
+    disjoint = path_union_saturation([static(1.0, set(range(20))), static(0.5, set(range(20, 40)))])["random"]
+    assert disjoint["observed_mean"] == 40 and disjoint["null_95"][1] < 40
+    assert 28 <= disjoint["null_mean"] <= 32  # 40 * (1 - 1/4): half each, independent
+    same = path_union_saturation([static(1.0, set(range(20))), static(0.5, set(range(20)))])["random"]
+    assert same["observed_mean"] == 20 and same["null_95"][0] > 20
