@@ -26,12 +26,12 @@ MDE_TRAINED_WORDS := trained, evaluated, the paper's static-vs-slimmable experim
 NAV_STEPS ?=
 TIMESTEPS := $(if $(NAV_STEPS),--timesteps $(NAV_STEPS),)
 
-.PHONY: demo test lint bench clean install
+.PHONY: demo test lint bench clean install lock
 
-$(STAMP): setup.cfg pyproject.toml constraints.txt
+$(STAMP): setup.cfg pyproject.toml constraints.txt cadence_bullet/experiment/shims/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -c constraints.txt -e '.[dev]'
+	$(PIP) install -q -c constraints.txt -e '.[dev]' ./cadence_bullet/experiment/shims
 	touch $(STAMP)
 
 install: $(STAMP)
@@ -88,6 +88,25 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench mde
 	$(PY) -m cadence_bullet.bench env
 	$(PY) -m cadence_bullet.bench smoke
+
+# constraints.txt is a lock: every package the install resolves, pinned. `make lock` resolves it
+# anew in a fresh venv from the two pins below (after a change to setup.cfg's requirements); the
+# suite checks that the environment it runs in is exactly the locked set (tests/test_dependencies.py)
+LOCK_PINS := torch==2.13.0 pybullet==3.2.7
+LOCK_VENV := .lock-venv
+lock:
+	test ! -e $(LOCK_VENV) || { echo "$(LOCK_VENV) exists (a killed make lock?): remove it first"; exit 2; }
+	$(PYTHON) -m venv $(LOCK_VENV)
+	printf '%s\n' $(LOCK_PINS) > $(LOCK_VENV)/pins.txt
+	$(LOCK_VENV)/bin/pip install -q --upgrade pip
+	$(LOCK_VENV)/bin/pip install -q -c $(LOCK_VENV)/pins.txt -e '.[dev]' ./cadence_bullet/experiment/shims
+	{ printf '%s\n' "# Every install command uses this file (pip install -c constraints.txt ...): a lock of every" \
+	  "# package the install resolves, written by make lock. torch is the CPU build pip takes from" \
+	  "# this machine's disk; an unpinned torch drags in a multi-GB CUDA build."; \
+	  $(LOCK_VENV)/bin/pip freeze --exclude-editable | grep -v '^amdsmi' | sed 's/^\(torch==[^+]*\)+cpu$$/\1/'; \
+	} > .constraints.txt.tmp
+	mv .constraints.txt.tmp constraints.txt
+	rm -rf $(LOCK_VENV)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

@@ -43,3 +43,36 @@ def test_training_progress_bar_can_be_shown():
     from stable_baselines3.common.callbacks import ProgressBarCallback
 
     ProgressBarCallback()  # raises ImportError without tqdm and rich
+
+
+def _locked() -> dict[str, str]:
+    pins = {}
+    for line in (REPO / "constraints.txt").read_text().splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, version = line.split("==")
+            pins[re.sub(r"[-_.]+", "-", name).lower()] = version.strip()
+    return pins
+
+
+def test_the_environment_is_exactly_the_locked_set():
+    """constraints.txt pins every package the install resolves (make lock writes it), and the
+    install that ran this suite got exactly those versions: a fresh machine gets the same set."""
+    from importlib.metadata import distributions
+
+    pins = _locked()
+    assert {"torch", "pybullet", "ray", "zeus", "stable-baselines3", "pytest"} <= set(pins)
+    installed = {re.sub(r"[-_.]+", "-", d.metadata["Name"]).lower(): d.version for d in distributions()}
+    ours = {"cadence-bullet", "amdsmi", "pip", "setuptools", "wheel"}  # the project, its stand-in, the installer
+    assert {n: v.split("+")[0] for n, v in installed.items() if n not in ours} == pins  # torch's +cpu label aside
+
+
+def test_import_ray_works_in_the_projects_environment():
+    """zeus's AMD SMI bindings raise KeyError on import without libamd_smi.so, which Ray's GPU
+    detection does not catch; the install puts a stand-in in their place (experiment/shims)."""
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-c", "import ray, amdsmi"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 1 and "amdsmi is unusable here" in r.stderr, r.stderr  # ray imported, then amdsmi refused
+    r = subprocess.run([sys.executable, "-c", "import ray; print(ray.__version__)"], capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == _locked()["ray"], r.stderr
