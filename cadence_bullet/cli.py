@@ -129,7 +129,10 @@ def cmd_cache(args: argparse.Namespace) -> int:
 def cmd_paths(args: argparse.Namespace) -> int:
     from cadence_bullet.data.paths import make_paths
 
+    from cadence_bullet.world.spec import read_world_json
+
     cfg, seed = _config(args)
+    read_world_json(args.world)  # before the default output inside it is locked (which makes the folder)
     out = args.out or folders.paths(args.world, whole=args.whole_world)
     m = make_paths(args.world, out, cfg, seed, region="whole" if args.whole_world else "quadrants")
     for split, info in m["splits"].items():

@@ -128,6 +128,7 @@ def output_lock(out: Path) -> Iterator[None]:
         finally:
             _held[key][1] -= 1
         return
+    created = [d for d in (path.parent, *path.parent.parents) if not d.exists()]  # removed again if left empty
     path.parent.mkdir(parents=True, exist_ok=True)
     while True:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
@@ -136,6 +137,7 @@ def output_lock(out: Path) -> Iterator[None]:
         except BlockingIOError:
             holder = os.read(fd, 32).decode(errors="replace").strip() or "unknown"
             os.close(fd)
+            _remove_empty(created)
             raise OutputError(f"{out}: in use by process {holder} (its lock {path}); wait for it to end or "
                               "choose another --out") from None
         try:  # the holder before us may have removed the file after we opened it: lock the one on disk
@@ -155,6 +157,16 @@ def output_lock(out: Path) -> Iterator[None]:
             del _held[key]
             path.unlink(missing_ok=True)  # while still holding it: the next opener re-checks the inode
             os.close(fd)
+            _remove_empty(created)
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders the lock created (innermost first) where nothing was written into them."""
+    for d in folders:
+        try:
+            d.rmdir()
+        except OSError:  # not empty (the stage wrote there) or gone: leave it
+            return
 
 
 @contextmanager

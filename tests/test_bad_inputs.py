@@ -119,7 +119,8 @@ CASES = [_garbage_occupancy, _occupancy_without_layer, _occupancy_of_another_siz
 @pytest.mark.parametrize("case", CASES, ids=[c.__name__.lstrip("_") for c in CASES])
 def test_bad_input_gets_one_error_line(stages, tmp_path, capsys, case):
     argv, expected = case(stages, tmp_path)
-    before = {f: sha256_file(f) for f in sorted(stages["root"].rglob("*")) if f.is_file()}
+    shared = [stages["root"], stages["world"]]  # this module's artefacts and the session's tiny world
+    before = {f: sha256_file(f) for d in shared for f in sorted(d.rglob("*")) if f.is_file()}
     try:
         rc = main([str(a) for a in argv])
     except SystemExit as e:  # argparse's own exit for a flag it cannot parse
@@ -128,5 +129,8 @@ def test_bad_input_gets_one_error_line(stages, tmp_path, capsys, case):
     lines = [ln for ln in err.splitlines() if "error:" in ln]
     assert rc == 2 and "Traceback" not in err, err
     assert len(lines) == 1 and expected in lines[0], err
-    after = {f: sha256_file(f) for f in sorted(stages["root"].rglob("*")) if f.is_file()}
-    assert after == before  # nothing already written was touched, the path set the bad grid aimed at included
+    after = {f: sha256_file(f) for d in shared for f in sorted(d.rglob("*")) if f.is_file()}
+    # nothing already written was touched (the path set the bad grid aimed at included); nothing new
+    # but the world's move tables, which any stage may add on first use
+    assert {f: after.get(f) for f in before} == before
+    assert all(f.relative_to(stages["world"]).parts[0] == "moves" for f in set(after) - set(before))

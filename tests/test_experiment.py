@@ -100,14 +100,18 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     record = run_experiment(cfg, "runs/experiment-tiny", log=lines.append)
     plan = plan_experiment(cfg, "runs/experiment-tiny")
     assert len(record["trials"]) == len(plan.policies) == 9
-    assert all(t["error"] is None and 0.0 <= t["result"]["success_rate"] <= 1.0 for t in record["trials"])
+    assert all(t["error"] is None for t in record["trials"])
+    results = {t["run"]: t["result"] for t in record["trials"]}
     for p, s in plan.trials():
         run = plan.run_dir(p, s)
+        test = json.loads((run / "test.json").read_text())["summary"]  # each trial reports its own run's test
+        assert results[str(run.resolve())]["success_rate"] == test["success_rate"] == sum(
+            r["success"] for r in json.loads((run / "test.json").read_text())["paths"]) / test["paths"]
         config = json.loads((run / "config.json").read_text())
         assert config["mode"] == p.mode and config["static_rho"] == p.static_rho
         if p.model is not None:  # each policy sees its own network's predictions
             assert config["inputs"]["predictions"] == record["models"][p.model]["predictions"]
-        assert not (run / "replay_buffer.pkl").exists()
+        assert not list(run.glob("replay_buffer*.pkl"))  # only a resume needs it, and the trial is over
     assert "adaptive-II" in plan.run_dir(plan.policies[-1], 0).name
     report = json.loads(Path("runs/experiment-tiny/report/report.json").read_text())
     table = report["headline"]

@@ -213,3 +213,19 @@ def test_a_failing_report_write_keeps_the_previous_page(tmp_path, monkeypatch):
         study_page(tmp_path, "study 2", "another set-up", [], {})
     after = _tree(tmp_path)
     assert after["index.html"] == before["index.html"] and not [k for k in after if k.endswith(".tmp")]
+
+
+@pytest.mark.parametrize("existing", ["local.json", "local.md"])
+def test_the_energy_benchmark_replaces_only_its_own_profile(tmp_path, capsys, existing):
+    mine = tmp_path / existing
+    mine.write_text('{"my": "numbers"}\n')
+    argv = ["mde", "bench", "--alpha", "16", "--rhos", "1", "--images", "1", "--height", "36", "--width", "64",
+            "--warmup", "0", "--repeats", "1", "--out", tmp_path / "local.json"]
+    rc, lines, _ = _refused(argv, capsys)
+    assert rc == 2 and len(lines) == 1 and f"{existing}: exists and cadence mde bench did not write it" in lines[0]
+    assert mine.read_text() == '{"my": "numbers"}\n' and sorted(p.name for p in tmp_path.iterdir()) == [existing]
+    if existing == "local.md":
+        return
+    mine.unlink()
+    assert main([str(a) for a in argv]) == 0  # its own profile: measured again in place
+    assert main([str(a) for a in argv]) == 0

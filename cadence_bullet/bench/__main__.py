@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke} [--json] (env: [--no-policy])"""
+"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke,cluster} [--json] (env: [--no-policy])"""
 
 from __future__ import annotations
 
@@ -17,7 +17,9 @@ def main(argv: list[str] | None = None) -> int:
                         ("mde", "depth-network latency per width, slimming overhead, training rate"),
                         ("env", "cached navigation env steps/s and double-DQN training steps/s"),
                         ("smoke", "the paper preset's smoke study from nothing against its 10 minutes, and the "
-                                  "whole study's extrapolated cost")):
+                                  "whole study's extrapolated cost"),
+                        ("cluster", "the tiny study on a `ray start --head` cluster against the local Ray run: "
+                                    "the same result bytes")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
@@ -37,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.mde import run
     elif args.what == "smoke":
         from cadence_bullet.bench.smoke import run
+    elif args.what == "cluster":
+        from cadence_bullet.bench.cluster import run
     else:
         from cadence_bullet.bench.env import run
     from cadence_bullet.errors import CadenceError

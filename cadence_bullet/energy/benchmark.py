@@ -199,6 +199,27 @@ def benchmark_images(dataset: str | Path | None, n: int, height: int, width: int
     return np.stack(out)
 
 
+def _check_own_profile(out: Path) -> None:
+    """Refuse an ``out`` (or its ``.md`` / ``.png``) that exists and is not a profile this benchmark
+    wrote: a re-measurement replaces its own files only.
+
+    Raises:
+        OutputError: naming the file.
+    """
+    import json
+
+    from cadence_bullet.errors import OutputError
+
+    try:
+        ours = out.is_file() and {"device", "method", "rows"} <= set(json.loads(out.read_text()))
+    except (ValueError, TypeError, UnicodeDecodeError):
+        ours = False
+    for f in (out, out.with_suffix(".md"), out.with_suffix(".png")):
+        if f.exists() and not ours:
+            raise OutputError(f"{f}: exists and cadence mde bench did not write it; choose another --out "
+                              "(nothing was written)")
+
+
 def run_benchmark(out: str | Path, alpha: int = 256, rhos: tuple[float, ...] = (1.0, 0.5, 0.25, 0.125),
                   sizes: tuple[int, ...] | None = None, device: str = "cpu", dataset: str | Path | None = None,
                   n_images: int = 10, height: int = 144, width: int = 256, warmup: int = 5, repeats: int = 3,
@@ -218,6 +239,7 @@ def run_benchmark(out: str | Path, alpha: int = 256, rhos: tuple[float, ...] = (
 
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise ConfigError(f"--device {device}: no CUDA device on this machine")
+    _check_own_profile(Path(out))
     torch.manual_seed(0)
     if sizes:
         nets = [(SlimmableDepthNet(int(a), (1.0,)), 1.0) for a in sizes]

@@ -104,22 +104,34 @@ def test_missing_world_is_one_error_line(tmp_path, capsys):
     assert len(err) == 1 and "not a world folder" in err[0]
 
 
+_KILL_IN_SHARD = """
+import os, signal, sys
+from cadence_bullet.data import shards
+real, writes = shards.atomic_write_bytes, [0]
+def atomic_write_bytes(path, data):  # SIGKILL after the fourth shard's first array: half a shard on disk
+    real(path, data)
+    writes[0] += 1
+    if writes[0] == 3 * 3 + 1:  # three arrays a shard (rgb, depth, pose; its JSON sidecar goes by fsutil)
+        os.kill(os.getpid(), signal.SIGKILL)
+shards.atomic_write_bytes = atomic_write_bytes
+from cadence_bullet.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.slow
 def test_resume_after_sigkill_gives_the_same_files(tiny_world, tmp_path):
-    args = [sys.executable, str(REPO / "scripts" / "collect_rgbd.py"), "--preset", "tiny", "--world",
-            str(tiny_world), "--n", "480", "--seed", "5", "--quiet"]
+    """Killed in the middle of a shard (its first array written, not its sidecar), the rerun
+    rewrites that shard and ends with the files of an uninterrupted run, byte for byte."""
+    args = ["collect", "--preset", "tiny", "--world", str(tiny_world), "--n", "160", "--seed", "5", "--workers", "1",
+            "--quiet"]
     ref, out = tmp_path / "ref", tmp_path / "killed"
-    subprocess.run([*args, "--out", str(ref)], check=True, capture_output=True)
-    proc = subprocess.Popen([*args, "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 60
-    while time.time() < deadline and len(list((out / "shards").glob("*.json"))) < 3:
-        time.sleep(0.005)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
-    done = len(list((out / "shards").glob("*.json")))
-    assert 3 <= done < 30, "the kill must land mid-run"
-    assert not (out / "manifest.json").exists()
-    subprocess.run([*args, "--out", str(out)], check=True, capture_output=True)
+    assert main([*args, "--out", str(ref)]) == 0
+    proc = subprocess.run([sys.executable, "-c", _KILL_IN_SHARD, *args, "--out", str(out)], capture_output=True)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr
+    assert len(list((out / "shards").glob("*.json"))) == 3  # three whole shards, the fourth half-written
+    assert (out / "shards" / "shard_00003.rgb.npy").exists() and not (out / "manifest.json").exists()
+    assert main([*args, "--out", str(out)]) == 0
     assert _files(out) == _files(ref)
 
 

@@ -71,7 +71,35 @@ def test_unknown_name_and_broken_json(tmp_path):
         parse_profile([], f)
 
 
-def test_benchmark_writes_a_valid_profile_with_null_power(tmp_path, capsys):
+def _monitor(packages: list[int], fail: Exception | None = None):
+    """A stand-in ZeusMonitor that sees ``packages`` (RAPL) and no GPU or SoC, gaining
+    2 J of package and 0.5 J of DRAM energy per window; or that raises ``fail`` when started."""
+    import types
+
+    class FakeMonitor:
+        def __init__(self, gpu_indices, cpu_indices, sync_execution_with):
+            if fail is not None:
+                raise fail
+            self.gpu_indices, self.cpu_indices = [], list(packages)
+            self.soc = type("EmptySoC", (), {})()
+            self.open = set()
+
+        def begin_window(self, key, sync_execution=True):
+            self.open.add(key)
+
+        def end_window(self, key, sync_execution=True):
+            self.open.remove(key)
+            return types.SimpleNamespace(gpu_energy={}, cpu_energy={0: 2.0}, dram_energy={0: 0.5}, soc_energy=None)
+
+    return FakeMonitor
+
+
+@pytest.mark.parametrize("meter", ["none", "rapl"])
+def test_benchmark_writes_a_valid_profile_with_null_power_only_where_no_meter_reads(tmp_path, capsys, monkeypatch,
+                                                                                    meter):
+    import zeus.monitor
+
+    monkeypatch.setattr(zeus.monitor, "ZeusMonitor", _monitor([] if meter == "none" else [0]))
     out = tmp_path / "local.json"
     assert main(["mde", "bench", "--alpha", "16", "--rhos", "1,0.5", "--images", "2", "--height", "36",
                  "--width", "64", "--warmup", "1", "--repeats", "2", "--out", str(out)]) == 0
@@ -80,11 +108,15 @@ def test_benchmark_writes_a_valid_profile_with_null_power(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert [r["passes"] for r in data["rows"]] == [4, 4]
     printed = capsys.readouterr().out
-    if "no power source" in printed:  # this machine: no RAPL, NVML or jtop
+    if meter == "none":
+        assert "no power source" in printed
         assert prof.power_mW == (None, None) and prof.energy_mJ == (None, None)
+    else:  # 2.5 J a pass, measured, and a power beside it (per pass: energy over that pass's time)
+        assert "CPU package 0 (RAPL)" in printed and prof.energy_mJ == (2500.0, 2500.0)
+        assert all(p > 0 for p in prof.power_mW)
     assert out.with_suffix(".md").read_text().startswith("Device:") and out.with_suffix(".png").stat().st_size > 0
     assert prof.cost(16, 0.5).latency_ms == prof.latency_ms[0]
-    assert main(["mde", "bench", "--alpha", "12", "--out", str(out)]) == 2
+    assert main(["mde", "bench", "--alpha", "12", "--out", str(tmp_path / "other.json")]) == 2
 
 
 def test_profile_is_chosen_in_the_config(tmp_path):
@@ -98,28 +130,13 @@ def test_profile_is_chosen_in_the_config(tmp_path):
 
 def test_zeus_meter_turns_windows_into_energy_per_pass(monkeypatch):
     """A stand-in ZeusMonitor whose RAPL package counter gains 2 J and DRAM 0.5 J per window: every
-    pass is priced at 2,500 mJ. (This machine exposes no power source, so the real Zeus finds none.)"""
-    import types
-
+    pass is priced at 2,500 mJ."""
     import zeus.monitor
 
     from cadence_bullet.energy.benchmark import benchmark, find_power_meter
     from cadence_bullet.perception.network import SlimmableDepthNet
 
-    class FakeMonitor:
-        def __init__(self, gpu_indices, cpu_indices, sync_execution_with):
-            self.gpu_indices, self.cpu_indices = [], [0]
-            self.soc = type("EmptySoC", (), {})()
-            self.open = set()
-
-        def begin_window(self, key, sync_execution=True):
-            self.open.add(key)
-
-        def end_window(self, key, sync_execution=True):
-            self.open.remove(key)
-            return types.SimpleNamespace(gpu_energy={}, cpu_energy={0: 2.0}, dram_energy={0: 0.5}, soc_energy=None)
-
-    monkeypatch.setattr(zeus.monitor, "ZeusMonitor", FakeMonitor)
+    monkeypatch.setattr(zeus.monitor, "ZeusMonitor", _monitor([0]))
     meter, note = find_power_meter("cpu")
     assert note == "Zeus: CPU package 0 (RAPL)"
     images = np.zeros((2, 36, 64, 3), np.uint8)
@@ -127,9 +144,14 @@ def test_zeus_meter_turns_windows_into_energy_per_pass(monkeypatch):
     assert r.energy_mj == [2500.0, 2500.0] and not meter.monitor.open
 
 
-def test_without_a_power_source_the_reason_is_given():
+@pytest.mark.parametrize("fail,note", [
+    (None, "no power source: Zeus finds no readable RAPL zone and no Jetson or other SoC on this machine"),
+    (PermissionError("/sys/class/powercap: permission denied"),
+     "no power source: Zeus could not start (PermissionError: /sys/class/powercap: permission denied)")])
+def test_without_a_power_source_the_reason_is_given(monkeypatch, fail, note):
+    import zeus.monitor
+
     from cadence_bullet.energy.benchmark import find_power_meter
 
-    meter, note = find_power_meter("cpu")
-    if meter is None:  # this machine (no RAPL zone readable, no GPU, no Jetson)
-        assert note.startswith("no power source: Zeus")
+    monkeypatch.setattr(zeus.monitor, "ZeusMonitor", _monitor([], fail))
+    assert find_power_meter("cpu") == (None, note)

@@ -52,7 +52,11 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
     cache, paths, cfg = nav_data
     env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
     model = _model(env, train_freq=4, target_update_interval=100)
+    start = [q.detach().clone() for q in model.q_net.parameters()]
     model.learn(total_timesteps=600)
+    # it trained: a gradient step every 4 steps after the first 50, and the weights moved
+    assert model._n_updates >= (600 - 50) // 4 - 1
+    assert any(not th.equal(a, b) for a, b in zip(start, model.q_net.parameters(), strict=True))
     model.save(tmp_path / "m.zip")
     loaded = DQfD.load(tmp_path / "m.zip", env=env)
     obs, _ = env.reset(seed=1)
@@ -62,7 +66,6 @@ def test_smoke_train_save_load_round_trip(nav_data, tmp_path):
     a1, _ = model.predict(obs, deterministic=True)
     a2, _ = loaded.predict(obs, deterministic=True)
     assert int(a1) == int(a2) and 0 <= int(a1) < env.action_space.n
-    assert np.isfinite(model.logger.name_to_value.get("train/loss", 0.0))
 
 
 @pytest.mark.slow
@@ -104,7 +107,8 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     assert len(list((tmp_path / "run").glob("checkpoint-*.zip"))) == 1  # the superseded ones removed
     assert len(list((tmp_path / "run").glob("replay_buffer-*.pkl"))) == 1
     test = json.loads((tmp_path / "run" / "test.json").read_text())
-    assert test["summary"]["paths"] == 40 and 0.0 <= test["summary"]["success_rate"] <= 1.0
+    assert test["summary"]["paths"] == len(test["paths"]) == 40
+    assert test["summary"]["success_rate"] == sum(p["success"] for p in test["paths"]) / 40  # the summary of its paths
     rec = test["paths"][0]
     assert len(rec["rhos"]) == len(rec["actions"]) + 1 == len(rec["trajectory"])
     state = json.loads((tmp_path / "run" / "state.json").read_text())
@@ -118,7 +122,12 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
     assert timing["pretrain_s"] > 0 and timing["rl_s"] > 0 and timing["test_s"] > 0
     assert 0 < timing["peak_rss_gb"] < 24 and set(timing["pretrain_phases_s"]) == {
         "demonstrations", "classifier", "dagger_flights", "dqfd"}
-    assert 0.0 <= test["summary"]["failures_repeating_a_blocked_move"] <= 1.0
+    from cadence_bullet.nav.evaluate import repeats_blocked_move
+
+    failures = [p for p in test["paths"] if not p["success"]]
+    env = CadenceNavEnv(cache, paths, cfg, mode="adaptive")
+    assert failures and test["summary"]["failures_repeating_a_blocked_move"] == pytest.approx(
+        np.mean([repeats_blocked_move(env, p) for p in failures]))  # the share over the failed paths
 
     # killed after the warm start, before the first checkpoint: resumes from pretrained.zip
     import shutil

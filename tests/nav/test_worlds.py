@@ -117,9 +117,14 @@ def test_a_policy_trained_on_two_worlds_records_both_and_is_tested_on_a_third(tw
 
 def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(two_worlds, tmp_path, monkeypatch,
                                                                                 capsys):
+    import shutil
+
     from cadence_bullet.cli import main
 
-    root, worlds, cfg = two_worlds
+    shared, _, cfg = two_worlds
+    root = tmp_path / "root"  # a copy: the cases below break folders the other tests share
+    shutil.copytree(shared, root)
+    worlds = [root / "worlds" / "tiny-7", root / "worlds" / "tiny-8"]
     monkeypatch.chdir(root)
     other = root / "worlds" / "quick-3"
     other.mkdir(exist_ok=True)
@@ -136,8 +141,6 @@ def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(t
         (["--world", "worlds/tiny-7", "--world-seeds", "7,8"], "ground_truth", "not both"),
         (["--world", "worlds/tiny-7", "worlds/tiny-8"], "adaptive", "cadence mde predict --cache caches/tiny-8"),
     ]
-    import shutil
-
     manifest = root / "caches" / "tiny-8" / "manifest.json"
     kept = manifest.read_text()
     for worlds_given, mode, expected in cases:
@@ -151,13 +154,10 @@ def test_a_bad_world_list_is_one_line_naming_the_missing_stage_and_its_command(t
         err = capsys.readouterr().err.strip()
         assert code == 2 and len(err.splitlines()) == 1 and expected in err, err
     manifest.write_text(kept)
-    shutil.move(worlds[1] / "paths", tmp_path / "paths-kept")
-    try:
-        assert main(["train", "--preset", "tiny", "--world", "worlds/tiny-7", "worlds/tiny-8", "--mode",
-                     "ground_truth", "--out", str(tmp_path / "r"), "--quiet"]) == 2
-        assert "cadence paths --world worlds/tiny-8" in capsys.readouterr().err
-    finally:
-        shutil.move(tmp_path / "paths-kept", worlds[1] / "paths")
+    shutil.rmtree(worlds[1] / "paths")
+    assert main(["train", "--preset", "tiny", "--world", "worlds/tiny-7", "worlds/tiny-8", "--mode",
+                 "ground_truth", "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    assert "cadence paths --world worlds/tiny-8" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()  # refused before anything was written
 
 

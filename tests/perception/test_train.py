@@ -358,7 +358,13 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
     assert main(["mde", "eval", "--model", str(tmp_path / "full")]) == 0
     metrics = json.loads((tmp_path / "full" / "metrics.json").read_text())
     assert set(metrics["test"]) == {"1", "0.5", "0.25", "0.125"} and "holdout_quadrant" in metrics
-    assert all(-10 < v["r2"] <= 1 for v in metrics["test"].values())
+    from cadence_bullet.data.dataset import RGBDDataset
+    from cadence_bullet.perception.train import evaluate
+
+    test_split = RGBDDataset(tiny_ds, "test")
+    assert metrics["n_test"] == len(test_split)
+    for rho, scores in evaluate(net, test_split).items():  # the file holds what the model scores, width by width
+        assert metrics["test"][rho] == pytest.approx(scores, rel=1e-6), rho  # same kernels, one process: ~exact
     out = capsys.readouterr().out
     assert "R2" in out and "< 32 m: AbsRel" in out
     assert all(0 <= v["near_abs_rel"] and 0 <= v["near_delta1"] <= 1 for v in metrics["test"].values())
@@ -372,7 +378,7 @@ def test_train_resume_and_eval(tiny_ds, tmp_path, capsys):
     assert main(["mde", "eval", "--model", str(tmp_path / "full"), "--dataset", str(other)]) == 0
     assert (tmp_path / "full" / "metrics.json").read_bytes() == before
     assert json.loads((tmp_path / "full" / "metrics-other-world.json").read_text())["dataset"] == str(other)
-    with pytest.raises(Exception, match="other settings"):
+    with pytest.raises(DatasetError, match="other settings"):
         train_mde(tiny_ds, tmp_path / "full", apply_overrides(cfg, {"alpha": 24}), progress=False)
 
 
@@ -413,7 +419,7 @@ def test_a_model_folder_from_before_the_floor_and_the_switches_reads_as_the_pape
     assert train_mde(tiny_ds, tmp_path / "m", cfg, seed=0, progress=False, log=lambda *a: None) == first
     for other in ({"min_channels": 2}, {"activation": "relu"}, {"image_skip": True}, {"encoder_residuals": 1},
                   {"signed_head": True}, {"deep_min_channels": 8}):
-        with pytest.raises(Exception, match="other settings"):
+        with pytest.raises(DatasetError, match="other settings"):
             train_mde(tiny_ds, tmp_path / "m", apply_overrides(cfg, other), progress=False)
 
 

@@ -21,11 +21,18 @@ def test_two_scenes_live_side_by_side(tiny_world):
 
 
 def test_ray_batches_larger_than_the_pybullet_limit(tiny_world):
+    """Rays past PyBullet's per-call limit each report their own hit: a 3 m box placed away from
+    the world is hit by every even ray (straight down from 50 m: at fraction 47 / 51), and every
+    odd ray, beside it over nothing, hits nothing; the tail past the limit included."""
     scene = load_world(tiny_world)
-    n = MAX_RAYS_PER_BATCH + 10
-    origins = np.tile([[0.0, 0.0, 50.0]], (n, 1))
-    ends = np.tile([[0.0, 0.0, -1.0]], (n, 1))
+    shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[2.0, 2.0, 1.5], physicsClientId=scene.client)
+    box = p.createMultiBody(0, shape, basePosition=[1000.0, 0.0, 1.5], physicsClientId=scene.client)
+    n = MAX_RAYS_PER_BATCH + 11
+    x = np.where(np.arange(n) % 2 == 0, 1000.0, 2000.0) + np.linspace(-1.0, 1.0, n)
+    origins = np.stack([x, np.zeros(n), np.full(n, 50.0)], axis=1)
+    ends = origins * [1.0, 1.0, 0.0] + [0.0, 0.0, -1.0]
     bodies, fracs = ray_test(scene.client, origins, ends)
-    assert bodies.shape == (n,)
-    # every ray is answered the same way: chunking must not drop the tail
-    assert len(set(bodies.tolist())) == 1 and len(set(fracs.tolist())) == 1
+    assert bodies.shape == fracs.shape == (n,)
+    assert (bodies[0::2] == box).all() and np.allclose(fracs[0::2], 47.0 / 51.0, atol=1e-6)  # float32 inside Bullet
+    assert (bodies[1::2] == -1).all() and (fracs[1::2] == 1.0).all()
+    p.disconnect(scene.client)
