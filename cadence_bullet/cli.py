@@ -128,7 +128,6 @@ def cmd_cache(args: argparse.Namespace) -> int:
 
 def cmd_paths(args: argparse.Namespace) -> int:
     from cadence_bullet.data.paths import make_paths
-
     from cadence_bullet.world.spec import read_world_json
 
     cfg, seed = _config(args)
