@@ -88,6 +88,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench mde
 	$(PY) -m cadence_bullet.bench env
 	$(PY) -m cadence_bullet.bench smoke
+	$(PY) -m cadence_bullet.bench cluster
 
 # constraints.txt is a lock: every package the install resolves, pinned. `make lock` resolves it
 # anew in a fresh venv from the two pins below (after a change to setup.cfg's requirements); the

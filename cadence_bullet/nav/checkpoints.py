@@ -19,6 +19,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 from cadence_bullet.errors import DatasetError
@@ -167,5 +168,10 @@ def drop_replay_buffer(run: str | Path) -> None:
 
 
 def checkpoint_record(run: str | Path, checkpoint: str, path: Path) -> dict:
-    """What an evaluation file says it scored: the checkpoint, its file and checksum."""
-    return {"checkpoint": checkpoint, "file": path.name, "sha256": sha256_file(path)}
+    """What an evaluation file says it scored: the checkpoint, its file, and the sha256 of the
+    network weights in it (SB3's ``policy.pth``: the same for the same network whatever folder or
+    time it was saved at, which the zip's own checksum is not: SB3 stores the save time and the
+    run's path beside the weights)."""
+    with zipfile.ZipFile(path) as z:
+        weights = sha256_bytes(z.read("policy.pth"))
+    return {"checkpoint": checkpoint, "file": path.name, "weights_sha256": weights}

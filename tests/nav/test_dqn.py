@@ -1,4 +1,6 @@
+import hashlib
 import json
+import zipfile
 from types import SimpleNamespace
 
 import numpy as np
@@ -436,6 +438,8 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     before_rl = json.loads((run / "eval_test_warm_start.json").read_text())["summary"]
     assert {k: v for k, v in before_rl.items() if k not in ("backend", "success_per_level", "scored")} == warm
     assert before_rl["scored"]["file"] == "pretrained.zip" and again["summary"]["scored"]["checkpoint"] == "best"
+    with zipfile.ZipFile(run / "best_model.zip") as z:  # the network it scored, by its weights' checksum
+        assert again["summary"]["scored"]["weights_sha256"] == hashlib.sha256(z.read("policy.pth")).hexdigest()
     (run / "pretrained.zip").rename(tmp_path / "kept.zip")  # a run without a warm start: one line, exit 2
     capsys.readouterr()
     assert main(["evaluate", "--run", str(run), "--checkpoint", "warm_start"]) == 2
