@@ -125,7 +125,7 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
                for a in (16, 8))
     assert e16 > e8 > 0
     page = Path("runs/experiment-tiny/report/index.html").read_text()
-    assert "Energy profile: jetson-orin-nano" in page and "<td>256</td><td>17740</td>" in page  # Table I
+    assert "Energy profile: jetson-orin-nano (file sha256 " in page and "<td>256</td><td>17740</td>" in page
     for figure in ("depth_r2_curves.png", "depth_examples.png", "success_energy.png", "path_union.png"):
         assert f'alt="{figure}"' in page
     latest = json.loads(Path("caches/tiny-7/manifest.json").read_text())["latest_predictions"]

@@ -152,7 +152,7 @@ def _energy_tables(cfg: Preset) -> list[tuple[str, str]]:
     tables = []
     for name in names:
         profile = load_profile(name)
-        tables.append((f"Energy profile: {name} (its file's sha256 {sha256_file(Path(profile.path))[:16]})",
+        tables.append((f"Energy profile: {name} (file sha256 {sha256_file(Path(profile.path))[:16]})",
                        profile.table_md()))
     return tables
 
