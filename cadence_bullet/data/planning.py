@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cadence_bullet.world.grid import goal_offsets, in_goal_disk
 from cadence_bullet.world.motion import GridMotion
 
 
@@ -62,16 +63,13 @@ class Planner:
         self._succ = None
         self._pred = None
         self._goal_ctg: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
-        r = int(math.floor(goal_radius_m / grid_res_m + 1e-9))
-        self.goal_offsets = np.array([(dx, dy) for dx in range(-r, r + 1) for dy in range(-r, r + 1)
-                                      if (dx * dx + dy * dy) * grid_res_m**2 <= goal_radius_m**2 + 1e-9])
+        self.goal_offsets = goal_offsets(goal_radius_m / grid_res_m)
         self.max_cells_per_action = int(max(motion.steps.max(), 1))
 
     # -- goals ---------------------------------------------------------------------------
     def in_goal(self, ix, iy, tx, ty):
         """Whether cell (ix, iy) is within the goal radius of target cell (tx, ty) (arrays welcome)."""
-        d2 = ((np.asarray(ix) - tx) ** 2 + (np.asarray(iy) - ty) ** 2) * self.res**2
-        return d2 <= self.goal_radius_m**2 + 1e-9
+        return in_goal_disk((np.asarray(ix) - tx) * self.res, (np.asarray(iy) - ty) * self.res, self.goal_radius_m)
 
     def heuristic(self, ix: int, iy: int, tx: int, ty: int) -> int:
         """Admissible lower bound on the actions left: reaching the goal disk needs |dx| and |dy|

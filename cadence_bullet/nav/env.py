@@ -59,7 +59,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from cadence_bullet.config import Preset
+from cadence_bullet.config import BACKENDS, MODES, Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.data.paths import load_path_sets
@@ -68,10 +68,8 @@ from cadence_bullet.nav.backends import CacheBackend, LiveBackend
 from cadence_bullet.nav.map_planner import PerceivedRoute
 from cadence_bullet.nav.perceived_map import MapGeometry, PerceivedMap
 from cadence_bullet.sim.pose_sensor import PoseSensor
+from cadence_bullet.world.grid import in_goal_disk
 from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, move_heading
-
-MODES = ("adaptive", "static", "ground_truth")
-BACKENDS = ("cache", "live")
 
 
 def _unit(v: float) -> float:
@@ -506,7 +504,8 @@ class CadenceNavEnv(gym.Env):
         self._push(rho)
         d = math.hypot((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res)
         nav = self.nav
-        terminated = d <= self.cfg.paths.goal_radius_m + 1e-9
+        terminated = bool(in_goal_disk((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res,
+                                       self.cfg.paths.goal_radius_m))
         truncated = not terminated and e.steps >= e.max_steps
         if terminated:
             reward, reason = nav.goal_reward, "goal"

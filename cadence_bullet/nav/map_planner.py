@@ -11,13 +11,13 @@ motion rules (the move magnitudes), never the world's occupancy.
 
 from __future__ import annotations
 
-import math
 import weakref
 
 import numpy as np
 
 from cadence_bullet.data.planning import Planner, plan_steps
 from cadence_bullet.nav.perceived_map import OCCUPIED, PerceivedMap
+from cadence_bullet.world.grid import goal_offsets
 from cadence_bullet.world.motion import HEADING_STEP, GridMotion, move_heading, steps_from_free
 
 
@@ -125,10 +125,8 @@ class PerceivedRoute:
         self.kinds = tuple(motion_kinds)
         self.cells = np.asarray(motion_cells, np.int64)
         n = perceived.geometry.n
-        k = int(math.floor(goal_radius_cells))
-        dx, dy = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-        disk = dx ** 2 + dy ** 2 <= goal_radius_cells ** 2 + 1e-9
-        gx, gy = perceived.target[0] + dx[disk], perceived.target[1] + dy[disk]
+        dx, dy = goal_offsets(goal_radius_cells).T
+        gx, gy = perceived.target[0] + dx, perceived.target[1] + dy
         on = (gx >= 0) & (gx < n) & (gy >= 0) & (gy < n)
         self._goal = gx[on] * n + gy[on]
         self._src, self._dst = _grid_edges(n)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cadence_bullet.world.grid import goal_offsets
 from cadence_bullet.world.motion import HEADING_STEP
 
 UNKNOWN, FREE, OCCUPIED = 0, 1, 2
@@ -215,10 +216,8 @@ class PerceivedMap:
         self.layers = np.zeros((side, side, g.channels), np.uint8)
         """(side, side, channels) uint8 the crops' channels of every cell (module docstring)."""
         self.layers[..., 0] = 255 * (self.state == OCCUPIED)
-        k = int(math.floor(goal_radius_cells))
-        dx, dy = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-        disk = dx ** 2 + dy ** 2 <= goal_radius_cells ** 2 + 1e-9
-        gx, gy = p + self.target[0] + dx[disk], p + self.target[1] + dy[disk]
+        dx, dy = goal_offsets(goal_radius_cells).T
+        gx, gy = p + self.target[0] + dx, p + self.target[1] + dy
         on = (gx >= p) & (gx < p + g.n) & (gy >= p) & (gy < p + g.n)
         self.layers[gx[on], gy[on], -1] = 255
 

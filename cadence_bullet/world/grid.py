@@ -1,4 +1,4 @@
-"""The flight grid of a world, and the centimetre codec of depth maps: one definition each.
+"""The flight grid of a world, the goal test, and the centimetre codec of depth maps: one definition each.
 
 The map is the square [-size_m/2, size_m/2) in x and y (x east, y north, metres). The flight grid
 cuts it into n x n square cells of ``res_m``; cell ``(ix, iy)`` has its centre at
@@ -6,11 +6,15 @@ cuts it into n x n square cells of ``res_m``; cell ``(ix, iy)`` has its centre a
 ``alt_m``. Quadrants are named by sign: 0 NE (x >= 0, y >= 0), 1 NW (x < 0, y >= 0: the hold-out
 region that validation and test paths and images come from), 2 SW, 3 SE.
 
+A target is reached where the drone's cell centre lies within ``paths.goal_radius_m`` of the
+target's (:func:`in_goal_disk`, :func:`goal_offsets`).
+
 Depth maps are stored as uint16 centimetres (0.01 m steps up to 655 m; the camera clips at 255 m).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +41,21 @@ def quadrant_of(x, y) -> np.ndarray:
 def in_holdout(x, y) -> np.ndarray:
     """Whether points lie in the hold-out quadrant, bool of the broadcast shape."""
     return quadrant_of(x, y) == QUADRANTS.index(HOLDOUT_QUADRANT)
+
+
+def in_goal_disk(dx, dy, radius):
+    """Whether offsets (dx, dy) from a target lie in its goal disk of ``radius`` (one unit for all
+    three: metres or cells; scalars or arrays, bool of the broadcast shape): the one goal test of
+    the env, the planners and the perceived maps (the 1e-9 keeps the disk's rim inside)."""
+    return np.asarray(dx) ** 2 + np.asarray(dy) ** 2 <= radius ** 2 + 1e-9
+
+
+def goal_offsets(radius_cells: float) -> np.ndarray:
+    """(K, 2) int64 cell offsets (dx, dy) of the goal disk of ``radius_cells``, dx-major order."""
+    k = int(math.floor(radius_cells + 1e-9))
+    dx, dy = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+    disk = in_goal_disk(dx, dy, radius_cells)
+    return np.stack([dx[disk], dy[disk]], axis=1).astype(np.int64)
 
 
 def depth_to_cm(depth_m: np.ndarray) -> np.ndarray:
