@@ -7,7 +7,10 @@ Stages (each a module, each a script in ``scripts/``):
     perception -> the slimmable depth network (``cadence_bullet.perception``)
     energy -> energy profiles and the local benchmark (``cadence_bullet.energy``)
     nav    -> the navigation-and-adaptation env and double DQN (``cadence_bullet.nav``)
-    analysis -> tables and figures from run folders (``cadence_bullet.analysis``)
+    analysis -> tables, figures and the paper's claims from run folders (``cadence_bullet.analysis``)
+    experiment -> the paper's whole study, every stage, locally or on Ray (``cadence_bullet.experiment``)
+Beside them: ``bench`` (``python -m cadence_bullet.bench``: speed and reproducibility against a
+baseline in the same process), ``outputs`` (what each stage's folder may hold, its lock).
 
 Importing the package registers the gymnasium env ``cadence_bullet/CadenceNav-v0``.
 """

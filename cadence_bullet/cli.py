@@ -17,9 +17,10 @@ import collections
 import math
 import sys
 from pathlib import Path
+from typing import get_args
 
 from cadence_bullet import folders
-from cadence_bullet.config import EXPERTS
+from cadence_bullet.config import BACKENDS, EXPERTS, MODES, SPLITS, MapOccupancy, SplitMode
 from cadence_bullet.errors import CadenceError
 
 
@@ -481,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--out", type=Path, default=None, help="dataset folder (default datasets/WORLD)")
     col.add_argument("--n", type=_count, default=None, help="number of samples (default: the preset's)")
     col.add_argument("--workers", type=_count, default=None, help="parallel render processes")
-    col.add_argument("--split-mode", choices=("random", "quadrant"), default=None)
+    col.add_argument("--split-mode", choices=get_args(SplitMode), default=None)
     col.add_argument("--quiet", action="store_true", help="no progress bar")
     col.set_defaults(func=cmd_collect, stage_key="collect")
 
@@ -565,7 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="without --world: train on worlds/PRESET-SEED of each seed, e.g. 7,9,10 (nav.world_seeds)")
     tr.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
     tr.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
-    tr.add_argument("--mode", choices=("adaptive", "static", "ground_truth"), default="adaptive")
+    tr.add_argument("--mode", choices=MODES, default="adaptive")
     tr.add_argument("--rhos", type=_floats, default=None, help="adaptive widths, e.g. 1,0.5,0.25,0.125,0")
     tr.add_argument("--static-rho", type=_finite, default=1.0, help="width of the static pipeline")
     tr.add_argument("--predictions", default=None,
@@ -606,8 +607,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev2 = sub.add_parser("evaluate", help="evaluate a trained policy on every path of a split")
     _add_run_preset_args(ev2)
     ev2.add_argument("--run", type=Path, required=True)
-    ev2.add_argument("--split", choices=("val", "test"), default="test")
-    ev2.add_argument("--backend", choices=("cache", "live"), default="cache",
+    ev2.add_argument("--split", choices=SPLITS[1:], default="test")
+    ev2.add_argument("--backend", choices=BACKENDS, default="cache",
                      help="live: PyBullet drone and camera with the depth network in the loop")
     ev2.add_argument("--n-paths", type=_count, default=None, help="evaluate an even spread of this many paths")
     ev2.add_argument("--checkpoint", choices=("best", "warm_start", "last"), default="best",
@@ -628,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev2.add_argument("--predictions", default=None,
                      help="with --depth-rho: the network's model folder or 16-hex name (default: the run's, else "
                           "the cache's latest)")
-    ev2.add_argument("--map-occupancy", choices=("sticky", "evidence"), default=None,
+    ev2.add_argument("--map-occupancy", choices=get_args(MapOccupancy), default=None,
                      help="build the policy's map by this rule instead of its own (nav.map_occupancy): "
                           "eval_SPLIT..._map-RULE.json")
     ev2.add_argument("--width-context", action="store_true",
@@ -646,12 +647,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="world folders (default: the preset's nav.world_seeds at their default folders)")
     bl.add_argument("--cache", type=Path, default=None, help="default caches/WORLD")
     bl.add_argument("--paths", type=Path, default=None, help="default WORLD/paths")
-    bl.add_argument("--mode", choices=("static", "ground_truth"), default="ground_truth",
+    bl.add_argument("--mode", choices=[m for m in MODES if m != "adaptive"], default="ground_truth",
                     help="the depth the perceived map is built from: the rendered depth, or the network's at "
                          "--static-rho")
     bl.add_argument("--static-rho", type=float, default=1.0)
     bl.add_argument("--predictions", default=None, help="the depth network's model folder or 16-hex name")
-    bl.add_argument("--split", choices=("val", "test"), default="test")
+    bl.add_argument("--split", choices=SPLITS[1:], default="test")
     bl.add_argument("--n-paths", type=_count, default=None, help="an even spread of this many paths")
     bl.add_argument("--baselines", default="random,greedy,astar,seen_map,map_plan,map_route",
                     help="comma-separated, of random, greedy, astar, seen_map, map_plan, map_route")

@@ -33,6 +33,16 @@ Algorithm = Literal["double_dqn", "dqn"]
 Expert = Literal["planner", "seen_map", "route"]
 EXPERTS = get_args(Expert)
 """Who can demonstrate and label the warm start (``warm_start.expert``)."""
+Split = Literal["train", "val", "test"]
+SPLITS = get_args(Split)
+"""The splits of a data set's images and of a world's path sets, in their stored order."""
+Mode = Literal["adaptive", "static", "ground_truth"]
+MODES = get_args(Mode)
+"""What a policy sees and chooses: widths and motion, motion at one width, ground-truth depth."""
+Backend = Literal["cache", "live"]
+BACKENDS = get_args(Backend)
+"""Where the env's observations come from: the observation cache, or PyBullet and the network live."""
+MapOccupancy = Literal["sticky", "evidence"]
 
 
 def _check(cond: bool, msg: str) -> None:
@@ -488,7 +498,7 @@ class NavConfig:
     ``nav.range_in_vec``): in each move direction, the first cell its free distance ends before
     (within the longest move) is occupied for good, as a bump's is, so that a move the sensor
     knows is blocked is blocked on the map and in its route too."""
-    map_occupancy: Literal["sticky", "evidence"] = "sticky"
+    map_occupancy: MapOccupancy = "sticky"
     """How the map combines frames (``nav.perceived_map.OCCUPANCY_RULES``): 'sticky', a cell hit
     once stays occupied; 'evidence', a cell is occupied while the frames that hit it outnumber
     those whose rays passed it (for the network's estimates, whose errors put obstacles in open
@@ -525,7 +535,7 @@ class NavConfig:
         _check(8 <= self.map_cells <= 128 and self.map_cells % 2 == 0,
                f"nav.map_cells must be even and in [8, 128], got {self.map_cells}")
         _check(0 < self.map_range_m <= 255, f"nav.map_range_m must be in (0, 255] metres, got {self.map_range_m}")
-        _check(self.map_occupancy in ("sticky", "evidence"),
+        _check(self.map_occupancy in get_args(MapOccupancy),
                f"nav.map_occupancy {self.map_occupancy!r} is not sticky or evidence")
         _check(self.map_in_obs or not self.map_plan_in_obs,
                "nav.map_plan_in_obs needs nav.map_in_obs (the route is planned on the perceived map)")

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cadence_bullet.config import CameraConfig, CollectConfig, Preset
+from cadence_bullet.config import SPLITS, CameraConfig, CollectConfig, Preset
 from cadence_bullet.data.shards import (
     check_or_write_request,
     npy_bytes,
@@ -37,7 +37,6 @@ from cadence_bullet.outputs import owns_output
 from cadence_bullet.world.grid import depth_to_cm, in_holdout
 
 SCHEMA_VERSION = 1
-SPLITS = ("train", "val", "test")
 ARRAYS = ("rgb", "depth", "pose")
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from cadence_bullet.data.collect import SPLITS
+from cadence_bullet.config import SPLITS
 from cadence_bullet.data.shards import read_manifest, verify_manifest_shards
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.world.grid import cm_to_depth

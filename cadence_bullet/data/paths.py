@@ -25,13 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from cadence_bullet.config import PathsConfig, Preset
+from cadence_bullet.config import SPLITS, PathsConfig, Preset
 from cadence_bullet.data.planning import Planner
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
 from cadence_bullet.outputs import owns_output
 
-SPLITS = ("train", "val", "test")
 SCHEMA_VERSION = 1
 
 
