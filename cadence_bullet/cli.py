@@ -362,6 +362,16 @@ def _fallback_preset(args: argparse.Namespace):
     return load_config(args.preset, args.config) if args.preset is not None else None
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    import json
+
+    from cadence_bullet.analysis.replay import replay
+
+    r = replay(args.run, args.out, args.split, args.path, args.backend, args.fps)
+    print(json.dumps({k: v for k, v in r.items() if k != "widths"}))
+    return 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     import json
 
@@ -637,6 +647,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "does not know yet, the target's distance, the clutter around): "
                           "RUN/width_context_SPLIT.json")
     ev2.set_defaults(func=cmd_evaluate)
+
+    rpl = sub.add_parser("replay", help="one flight of a trained policy as a GIF or MP4: camera, perceived depth, map",
+                         epilog="example: cadence replay --run runs/tiny-7/adaptive-I-s0 --path 3 --out flight.gif")
+    rpl.add_argument("--run", type=Path, required=True)
+    rpl.add_argument("--split", choices=SPLITS[1:], default="test")
+    rpl.add_argument("--path", type=int, default=0, help="the path's index in the split")
+    rpl.add_argument("--backend", choices=BACKENDS, default="cache")
+    rpl.add_argument("--fps", type=_finite, default=4.0)
+    rpl.add_argument("--out", type=Path, required=True, help="a new .gif or .mp4 file")
+    rpl.set_defaults(func=cmd_replay)
 
     bl = sub.add_parser("baselines", help="random, greedy, A*, the seen-map expert and the planner on the "
                                           "perceived map, on every path of a split",

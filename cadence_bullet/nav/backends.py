@@ -133,6 +133,11 @@ class CacheBackend(_Perception):
         k, r = self.cache.locate(ix, iy, heading)
         return self.cache.array(self.array_name(rho))[k][r]
 
+    def rgb(self, ix: int, iy: int, heading: int) -> np.ndarray:
+        """(H, W, 3) uint8 the camera's view of a cell and heading (for replays; the policy sees depth)."""
+        k, r = self.cache.locate(ix, iy, heading)
+        return self.cache.array("rgb")[k][r]
+
     def perceive(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:
         """As the base class; whole chunks are converted to the policy resolution once (the fast path)."""
         if rho == 0:
@@ -198,6 +203,10 @@ class LiveBackend(_Perception):
             rgb, d = self.camera.render(x, y, self.grid.alt_m, HEADINGS_DEG[heading])
             self._view = ((ix, iy, heading), rgb, depth_to_cm(d))
         return self._view[1], self._view[2]
+
+    def rgb(self, ix: int, iy: int, heading: int) -> np.ndarray:
+        """(H, W, 3) uint8 the camera's view of a cell and heading (for replays; the policy sees depth)."""
+        return self._render(ix, iy, heading)[0]
 
     def depth_cm(self, ix: int, iy: int, heading: int, rho: float) -> np.ndarray:
         rgb, depth = self._render(ix, iy, heading)

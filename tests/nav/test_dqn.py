@@ -456,6 +456,23 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     scored = json.loads((run / "eval_test.json").read_text())["summary"]["scored"]
     assert scored["checkpoint"] == "last" and scored["file"].startswith("checkpoint-")
     (run / "best_model.zip").write_bytes(best)
+    # a flight to watch: the same flight as the test record of that path, one frame a step, decodable
+    import cv2
+    from PIL import Image
+
+    steps = len(own["paths"][3]["actions"])
+    capsys.readouterr()
+    assert main(["replay", "--run", str(run), "--path", "3", "--out", str(tmp_path / "f.gif")]) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == steps
+    with Image.open(tmp_path / "f.gif") as gif:
+        assert gif.n_frames == steps
+    assert main(["replay", "--run", str(run), "--path", "3", "--out", str(tmp_path / "f.mp4")]) == 0
+    video = cv2.VideoCapture(str(tmp_path / "f.mp4"))
+    assert int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == steps and video.read()[0]
+    video.release()
+    assert main(["replay", "--run", str(run), "--path", "3", "--out", str(tmp_path / "f.gif")]) == 2  # no overwrite
+    assert main(["replay", "--run", str(run), "--path", "40", "--out", str(tmp_path / "g.gif")]) == 2  # 40 paths
+    capsys.readouterr()
     assert main(["report", "--runs", str(run), "--out", str(tmp_path / "report")]) == 0
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
     assert json.loads((run / "state.json").read_text())["timesteps"] >= 400
