@@ -470,6 +470,46 @@ def _alpha(a: float) -> int:
     return int(a)
 
 
+PIPELINE = ("world", "collect", "cache", "paths", "mde", "train", "evaluate", "replay", "report", "baselines",
+            "experiment")
+"""The stages in the order a study runs them (``cadence --help`` lists them so)."""
+
+EXAMPLES = {
+    "world generate": "cadence world generate --preset tiny --seed 7 --out worlds/tiny-7",
+    "world validate": "cadence world validate worlds/tiny-7",
+    "collect": "cadence collect --preset tiny --world worlds/tiny-7 --out datasets/tiny-7 --workers 2",
+    "cache": "cadence cache --preset tiny --world worlds/tiny-7 --out caches/tiny-7 --workers 2",
+    "paths": "cadence paths --preset tiny --world worlds/tiny-7",
+    "mde bench": "cadence mde bench --alpha 64 --rhos 1,0.5,0.25 --out runs/energy/local-cpu.json",
+    "mde train": "cadence mde train --preset tiny --dataset datasets/tiny-7 --out runs/tiny-7/mde-slim-I",
+    "mde eval": "cadence mde eval --model runs/tiny-7/mde-slim-I",
+    "mde predict": "cadence mde predict --cache caches/tiny-7 --model runs/tiny-7/mde-slim-I",
+    "mde experiments": "cadence mde experiments --preset tiny --dataset datasets/tiny-7",
+    "train": "cadence train --preset tiny --world worlds/tiny-7 --mode adaptive --seed 0 --out runs/tiny-7/adaptive-s0",
+    "evaluate": "cadence evaluate --run runs/tiny-7/adaptive-s0 --split test",
+    "replay": "cadence replay --run runs/tiny-7/adaptive-s0 --path 3 --out flight.gif",
+    "report": "cadence report --runs runs/tiny-7/adaptive-s0 runs/tiny-7/static-1-s0 --out runs/tiny-7/report",
+    "baselines": "cadence baselines --preset tiny --world worlds/tiny-7 --out runs/tiny-7/baselines.json",
+    "experiment": "cadence experiment --preset tiny --seeds 0",
+}
+"""One example per (sub)command, shown at the end of its --help."""
+
+
+def _finish_help(parser: argparse.ArgumentParser, prefix: str = "") -> None:
+    """Order the stages as :data:`PIPELINE` and end every subcommand's help with its example."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            if not prefix:  # argparse lists subcommands in the order added; the pipeline's is clearer
+                action.choices = {k: action.choices[k] for k in sorted(action.choices, key=PIPELINE.index)}
+                action._choices_actions.sort(key=lambda a: PIPELINE.index(a.dest))
+            for name, sub in action.choices.items():
+                key = f"{prefix}{name}"
+                if key in EXAMPLES:
+                    sub.epilog = f"example: {EXAMPLES[key]}"
+                    sub.formatter_class = argparse.RawDescriptionHelpFormatter  # the example on one line
+                _finish_help(sub, f"{key} ")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cadence", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="stage", required=True)
@@ -648,8 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "RUN/width_context_SPLIT.json")
     ev2.set_defaults(func=cmd_evaluate)
 
-    rpl = sub.add_parser("replay", help="one flight of a trained policy as a GIF or MP4: camera, perceived depth, map",
-                         epilog="example: cadence replay --run runs/tiny-7/adaptive-I-s0 --path 3 --out flight.gif")
+    rpl = sub.add_parser("replay", help="one flight of a trained policy as a GIF or MP4: camera, perceived depth, map")
     rpl.add_argument("--run", type=Path, required=True)
     rpl.add_argument("--split", choices=SPLITS[1:], default="test")
     rpl.add_argument("--path", type=int, default=0, help="the path's index in the split")
@@ -678,11 +717,35 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated, of random, greedy, astar, seen_map, map_plan, map_route")
     bl.add_argument("--out", type=Path, required=True, help="a new JSON file")
     bl.set_defaults(func=cmd_baselines)
+    _finish_help(parser)
     return parser
+
+
+def _unknown_command(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
+    """The error line for a (sub)command argparse does not know, with the nearest one; None if known."""
+    import difflib
+
+    words = [a for a in argv if not a.startswith("-")][:2]
+    for depth, word in enumerate(words):
+        sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if sub is None:
+            return None
+        if word not in sub.choices:
+            near = difflib.get_close_matches(word, list(sub.choices), n=1, cutoff=0.5)
+            where = " ".join(["cadence", *words[:depth]])
+            hint = f"; did you mean '{near[0]}'?" if near else f" (one of {', '.join(sub.choices)})"
+            return f"{where}: unknown command '{word}'{hint}"
+        parser = sub.choices[word]
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    unknown = _unknown_command(parser, argv[:1] if argv and argv[0] not in ("world", "mde") else argv[:2])
+    if unknown is not None and not (argv and argv[0] in ("-h", "--help")):
+        print(f"error: {unknown}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -134,3 +134,30 @@ def test_bad_input_gets_one_error_line(stages, tmp_path, capsys, case):
     # but the world's move tables, which any stage may add on first use
     assert {f: after.get(f) for f in before} == before
     assert all(f.relative_to(stages["world"]).parts[0] == "moves" for f in set(after) - set(before))
+
+
+def test_help_lists_the_stages_in_pipeline_order_with_an_example_each(capsys):
+    from cadence_bullet.cli import EXAMPLES, PIPELINE, build_parser
+
+    parser = build_parser()
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--help"])
+    listed = capsys.readouterr().out
+    positions = [listed.index(f"\n    {stage} ") for stage in PIPELINE]
+    assert positions == sorted(positions)  # world, collect, cache, ... experiment
+    for command, example in EXAMPLES.items():
+        with pytest.raises(SystemExit):
+            parser.parse_args([*command.split(), "--help"])
+        assert capsys.readouterr().out.rstrip().endswith(f"example: {example}"), command
+        assert example.split()[1:1 + len(command.split())] == command.split()  # it shows its own command
+        parser.parse_args(example.split()[1:])  # and parses (argparse exits on a flag it lacks)
+
+
+@pytest.mark.parametrize("argv,line", [(["trian"], "cadence: unknown command 'trian'; did you mean 'train'?"),
+                                       (["mde", "prdict"], "cadence mde: unknown command 'prdict'; did you mean "
+                                                           "'predict'?"),
+                                       (["xyzzy"], "cadence: unknown command 'xyzzy' (one of world, collect,")])
+def test_an_unknown_command_suggests_the_nearest(capsys, argv, line):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {line}")
