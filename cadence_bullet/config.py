@@ -342,7 +342,7 @@ class MDEConfig:
     0.842 -> 0.807 at rho 1/8. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes
     73.2 / 37.9 / 29.7 / 27.9 against 67.2 / 35.1 / 28.8 / 27.4: perception.network.priced_size) and
     1.10x the time of a training step. Two of eight 3-epoch runs with blocks lost the sky at the narrow
-    widths (README, "A trap at the narrow widths, and the signed head": mde.signed_head)."""
+    widths (docs/ablations.md: mde.signed_head)."""
     signed_head: bool = True
     """The depth output reads the head's normalised features with both signs, relu(x) and relu(-x),
     each by its own 1x1 weights, in place of the activation and one 1x1 convolution (False: DGNLNet's,
@@ -368,7 +368,7 @@ class MDEConfig:
     progressive shrinking of once-for-all networks: the narrow widths then start from a trained
     network; 0: every width from the start). Rounded down, and at least one epoch is left for every
     width (:meth:`full_width_epochs`). A widest-only epoch costs 0.35-0.45x an all-widths one. Quick, full
-    budget (README, "Progressive shrinking"): 6 of 14 epochs (share 0.45, the minutes of 10 all-widths
+    budget (docs/ablations.md: mde.full_width_share): 6 of 14 epochs (share 0.45, the minutes of 10 all-widths
     epochs) move test AbsRel at rho 1 / 1/8 from 0.084 / 0.129 to 0.076 / 0.138 (means of seeds 7, 0,
     1), but the unseen world's rho 1 stays at 0.084 (seed 7); 3 of 12 (0.25) at seed 7: 0.078 / 0.128.
     Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
@@ -378,7 +378,7 @@ class MDEConfig:
     pull three ways. Unlike ``full_width_share`` every width still trains on every step. Quick, full
     budget, 3.0 against 1 (seeds 7 / 0 / 1, 10,000 test images): rho 1 AbsRel 0.0825 / 0.084 / 0.085 ->
     0.080 / 0.085 / 0.082, rho 1/8 0.109 / 0.109 / 0.118 -> 0.111 / 0.116 / 0.117, rho 1/8 delta < 1.25 at
-    seed 0 0.855 -> 0.849 (below the 0.85 target): a trade, not a gain; 1 for quick (README)."""
+    seed 0 0.855 -> 0.849 (below the 0.85 target): a trade, not a gain; 1 for quick (docs/ablations.md)."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
@@ -606,7 +606,7 @@ class DQNConfig:
     ``nav.dqn.FactorisedQHead``: the warm start's classifier then trains the motions alone and the
     widths are learned by TD from the energy term; a dueling head where there is one width). On
     quick, adaptive, seed 0: joint 39.3 % test success at 3.9 J per path, widths the classifier's
-    tie-breaks; factorised 45.8 % at 1.9 J, the best checkpoint from RL (README)."""
+    tie-breaks; factorised 45.8 % at 1.9 J, the best checkpoint from RL (docs/ablations.md)."""
     depth_encoding: Literal["linear", "inverse"] = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
     checkpoint_steps: int = 50000
@@ -834,7 +834,7 @@ PRESETS: dict[str, Preset] = {
         collect=CollectConfig(n_samples=20000, shard_size=500),
         # three training worlds: ground truth +7.6 points on quick-7's hold-out paths and +6.5 on an
         # unseen world over one world's policies; with the values calibrated, adaptive RL gains +10.6
-        # points over its warm start (3 seeds each, README)
+        # points over its warm start (3 seeds each, docs/ablations.md)
         nav=NavConfig(world_seeds=(7, 9, 10)),
         warm_start=WarmStartConfig(calibrate_values=True),
     ),

@@ -60,7 +60,7 @@ every sky pixel at 172.6 m, the output bias alone; delta < 1.25 0.39-0.42. Insid
 per-width output offset, which stopped at 200 m): the full width had put the sky into head channels 6 and
 7, outside the first four the narrow widths keep, whose output weights were all negative and which were
 below zero, so dead after the ReLU, on 98 % of the sky pixels: no gradient reached them. Signed, seed 0
-escapes in the short budget and at the full budget never loses the sky (README, "A trap")."""
+escapes in the short budget and at the full budget never loses the sky (docs/ablations.md: mde.signed_head)."""
 DEEP_LEVEL = 2
 """The first resolution level (0: full, k: 1/2^k) that ``deep_min_channels`` floors: 1/4, 1/8 and
 1/16 resolution, quick's padded 20 x 32, 10 x 16 and 5 x 8 maps."""
@@ -71,7 +71,7 @@ are 15 % of rho 1/8's multiply-accumulates and little of a training step's time,
 full and 1/2 resolution dominate: a floor of 8 there (rho 1/4 and 1/8 at 8, 8, 16 and 8, 8, 8) adds
 0.8-1.0 M multiply-accumulates (4.47 -> 5.43 M at rho 1/8, priced size 28.0 -> 31.1) and no measurable
 time to a training step (203.5 against 202.0 ms, median of 8 interleaved rounds). Three seeds at the
-full budget: rho 1/8 AbsRel 0.129 -> 0.113, delta 0.832 -> 0.857; rho 1 0.084 either way (README)."""
+full budget: rho 1/8 AbsRel 0.129 -> 0.113, delta 0.832 -> 0.857; rho 1 0.084 either way (docs/ablations.md)."""
 RELU_MIN_CHANNELS = 4
 """``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
 narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""
