@@ -520,12 +520,6 @@ class CadenceNavEnv(gym.Env):
         return self._obs(), float(reward), bool(terminated), bool(truncated), info
 
     # -- curriculum, driven by a trainer through env_method --------------------------------
-    def curriculum_state(self) -> dict:
-        return self.sampler.state_dict()
-
-    def set_curriculum_state(self, state: dict) -> None:
-        self.sampler.load_state_dict(state)
-
     def set_curriculum_unlocked(self, unlocked: int) -> None:
         """Let a trainer own the schedule: set the highest unlocked level (an index into the
         non-empty levels); the env's own sampler then only draws 70 / 30 or uniform."""

@@ -83,16 +83,6 @@ class KinematicDrone:
             raise PoseError(f"cell ({ix}, {iy}) at ({x:g}, {y:g}) m is inside or too close to an obstacle")
         self.ix, self.iy, self.heading = int(ix), int(iy), int(heading)
 
-    def place_at(self, x: float, y: float, yaw_deg: float) -> None:
-        """Put the drone on the cell containing (x, y) metres, facing yaw_deg (a multiple of 90)."""
-        if not self.grid.contains(x, y):
-            half = self.grid.size_m / 2
-            raise PoseError(f"position ({x:g}, {y:g}) m is outside the map bounds [-{half:g}, {half:g})")
-        h = (yaw_deg % 360.0) / 90.0
-        if abs(h - round(h)) > 1e-6:
-            raise PoseError(f"yaw {yaw_deg} deg is not one of 0, 90, 180, 270")
-        self.place(*self.grid.cell_of(x, y), int(round(h)) % 4)
-
     @property
     def pose(self) -> tuple[float, float, float, float]:
         """(x, y, z, yaw_deg) of the drone, metres and degrees."""

@@ -139,36 +139,3 @@ def all_hits(client: int, origins: np.ndarray, ends: np.ndarray, max_hits: int =
         for i in np.flatnonzero(bodies >= 0):
             hits[i].append(int(bodies[i]))
     return hits
-
-
-def probe_cells(scene: Scene, ix: np.ndarray, iy: np.ndarray, n_lines: int = 11) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-test what the occupancy grid claims about cells, independently of how it was computed.
-
-    Args:
-        ix, iy: (M,) cell indices.
-        n_lines: horizontal rays per direction across each cell square.
-
-    Returns:
-        solid (M,) bool: some collision body meets the cell square at flight altitude (a
-        horizontal ray across the square hits, or the centre is inside a body);
-        above (M,) bool: a vertical ray from high above down to flight altitude hits something.
-    """
-    res, alt = scene.grid.res_m, scene.grid.alt_m
-    cx, cy = scene.grid.centre(np.asarray(ix), np.asarray(iy))
-    m = len(cx)
-    offs = np.linspace(-res / 2, res / 2, n_lines)
-    # rays along x at several y offsets, and along y at several x offsets, across the square
-    o1 = np.stack(np.broadcast_arrays(cx[:, None] - res / 2, cy[:, None] + offs, alt), -1).reshape(-1, 3)
-    e1 = o1 + [res, 0.0, 0.0]
-    o2 = np.stack(np.broadcast_arrays(cx[:, None] + offs, cy[:, None] - res / 2, alt), -1).reshape(-1, 3)
-    e2 = o2 + [0.0, res, 0.0]
-    b, _ = ray_test(scene.client, np.concatenate([o1, o2]), np.concatenate([e1, e2]))
-    crossed = (b.reshape(2, m, n_lines) >= 0).any(axis=(0, 2))
-    centre = np.stack([cx, cy, np.full(m, alt)], 1)
-    beyond = centre.copy()
-    beyond[:, 0] = scene.cfg.size_m / 2 + 5.0  # past the map edge: outside every body
-    inside = np.array([any(h.count(body) % 2 for body in set(h))
-                       for h in all_hits(scene.client, centre, beyond, max_hits=256)])
-    top = np.stack([cx, cy, np.full(m, alt + 100.0)], 1)
-    above, _ = ray_test(scene.client, top, centre)
-    return crossed | inside, above >= 0

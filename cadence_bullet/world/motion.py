@@ -77,12 +77,6 @@ def run_lengths(step_free: np.ndarray) -> np.ndarray:
     return run
 
 
-def free_run_lengths(free: np.ndarray) -> np.ndarray:
-    """(4, n, n) int32: how many cells one can step in each heading from each cell before the next
-    cell is occupied or off the map."""
-    return run_lengths(steps_from_free(free))
-
-
 class GridMotion:
     """Moves on a flight grid.
 

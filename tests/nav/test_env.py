@@ -87,9 +87,9 @@ def test_time_limit_and_step_reward(nav_data):
 def test_curriculum_state_round_trip_through_the_env(env):
     for _ in range(5):
         env.reset()
-    state = env.curriculum_state()
+    state = env.sampler.state_dict()
     ids = [env.reset()[1]["path_id"] for _ in range(5)]
-    env.set_curriculum_state(state)
+    env.sampler.load_state_dict(state)
     assert [env.reset()[1]["path_id"] for _ in range(5)] == ids
 
 

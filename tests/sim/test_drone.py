@@ -57,10 +57,8 @@ def test_placement_is_validated(tiny_scene):
         drone.place(int(ix), int(iy), 0)
     with pytest.raises(PoseError, match="outside"):
         drone.place(-1, 0, 0)
-    with pytest.raises(PoseError, match="outside the map bounds"):
-        drone.place_at(100.0, 0.0, 0.0)
-    with pytest.raises(PoseError, match="not one of 0, 90, 180, 270"):
-        drone.place_at(0.0, 0.0, 45.0)
+    with pytest.raises(PoseError, match="heading index 4 is not one of 0, 1, 2, 3"):
+        drone.place(0, 0, 4)
     fx, fy = np.argwhere(~occ)[0]
     drone.place(int(fx), int(fy), 1)
     x, y, z, yaw = drone.pose

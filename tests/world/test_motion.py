@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from cadence_bullet.world.motion import GridMotion, action_set, free_run_lengths
+from cadence_bullet.world.motion import GridMotion, action_set, run_lengths, steps_from_free
 
 
 def _brute_runs(free):
@@ -23,7 +23,7 @@ def _brute_runs(free):
 @pytest.mark.parametrize("seed", range(5))
 def test_run_lengths_match_brute_force(seed):
     free = np.random.default_rng(seed).random((9, 9)) > 0.3
-    assert np.array_equal(free_run_lengths(free), _brute_runs(free))
+    assert np.array_equal(run_lengths(steps_from_free(free)), _brute_runs(free))
 
 
 def test_moves_stop_short_of_obstacles_and_edges():
