@@ -770,8 +770,9 @@ class ExperimentConfig:
 class Preset:
     """A whole configuration: one section per stage."""
 
-    name: str = "quick"
-    """Preset name, recorded next to every artefact."""
+    name: str = "custom"
+    """Preset name, recorded next to every artefact ("custom": the dataclass defaults, which match no
+    named preset; :data:`PRESETS` names its own)."""
     seed: int = 7
     """Default seed of every stage (a script's --seed overrides it)."""
     world: WorldConfig = field(default_factory=WorldConfig)
