@@ -47,7 +47,7 @@ def fly(run_dir: str | Path, split: str = "test", path: int = 0, backend: str = 
     obs, info = env.reset(options={"split": split, "index": path})
     e = env.episode
     episode = {"start": (e.ix, e.iy), "target": (e.tx, e.ty), "occupied": np.asarray(env.motion.occupied, bool),
-               "res_m": env.res, "size_m": env.size_m}
+               "res_m": env.res, "size_m": env.size_m, "ground_truth": env.mode == "ground_truth"}
     steps, energy, done = [], 0.0, False
     while not done:
         action, _ = model.predict(obs, deterministic=True)
@@ -64,18 +64,24 @@ def fly(run_dir: str | Path, split: str = "test", path: int = 0, backend: str = 
     return steps, episode
 
 
-def frames(steps: list[dict], episode: dict, max_depth_m: float = 60.0) -> list[np.ndarray]:
-    """One (H, W, 3) uint8 image per step (all of one size)."""
+def frames(steps: list[dict], episode: dict, max_depth_m: float = 60.0, dpi: int = 72,
+           margin_m: float = 12.0) -> list[np.ndarray]:
+    """One (H, W, 3) uint8 image per step (all of one size); the map shows the flight's bounding box
+    grown by ``margin_m``."""
     from cadence_bullet.plotting import plt
 
     res, half = episode["res_m"], episode["size_m"] / 2
     centre = lambda ix, iy: (-half + (ix + 0.5) * res, -half + (iy + 0.5) * res)  # noqa: E731
+    every = np.array([centre(*episode["start"]), centre(*episode["target"])]
+                     + [centre(q["ix"], q["iy"]) for q in steps])
+    lo, hi = np.maximum(every.min(axis=0) - margin_m, -half), np.minimum(every.max(axis=0) + margin_m, half)
+    seen = "rendered depth" if episode.get("ground_truth") else "depth perceived"
     widths = sorted({s["rho"] for s in steps}, reverse=True)
     cmap = plt.get_cmap("viridis")
     colour = {r: cmap(i / max(len(widths) - 1, 1)) for i, r in enumerate(widths)}
     out = []
     for t, s in enumerate(steps):
-        fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), gridspec_kw={"width_ratios": [1.6, 1.6, 1.2]})
+        fig, axes = plt.subplots(1, 3, figsize=(11, 3.6), dpi=dpi, gridspec_kw={"width_ratios": [1.6, 1.6, 1.2]})
         axes[0].imshow(s["rgb"])
         axes[0].set_title("camera", fontsize=9)
         if s["depth_m"] is None:
@@ -85,7 +91,7 @@ def frames(steps: list[dict], episode: dict, max_depth_m: float = 60.0) -> list[
         else:
             im = axes[1].imshow(np.minimum(s["depth_m"], max_depth_m), cmap="magma_r", vmin=0, vmax=max_depth_m)
             fig.colorbar(im, ax=axes[1], fraction=0.046, pad=0.02, label="m")
-        axes[1].set_title(f"depth perceived at rho {s['rho']:g}", fontsize=9)
+        axes[1].set_title(f"{seen} at rho {s['rho']:g}", fontsize=9)
         for ax in axes[:2]:
             ax.set_xticks([])
             ax.set_yticks([])
@@ -97,6 +103,8 @@ def frames(steps: list[dict], episode: dict, max_depth_m: float = 60.0) -> list[
         ax.scatter(xy[1:, 0], xy[1:, 1], c=[colour[q["rho"]] for q in steps[:t + 1]], s=10, zorder=3)
         ax.plot(*centre(*episode["start"]), "bs", ms=5)
         ax.plot(*centre(*episode["target"]), "r*", ms=10)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title("map: " + ", ".join(f"rho {r:g}" for r in widths), fontsize=8)
