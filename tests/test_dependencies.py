@@ -9,7 +9,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 # import name -> distribution name, where they differ
-DISTRIBUTION = {"cv2": "opencv-python-headless", "yaml": "pyyaml", "stable_baselines3": "stable-baselines3"}
+DISTRIBUTION = {"cv2": "opencv-python-headless", "yaml": "pyyaml", "stable_baselines3": "stable-baselines3",
+                "PIL": "pillow"}
 # modules imported only inside try/except ImportError on one kind of machine: amdsmi (zeus pulls it in)
 # is imported only to find out whether Ray must be shielded from it (experiment.cluster.import_ray)
 OPTIONAL: set[str] = {"amdsmi"}
