@@ -31,6 +31,7 @@ from pathlib import Path
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
+from cadence_bullet import seeds
 from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.errors import CadenceError
@@ -102,7 +103,8 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     # the envs check the inputs (cache, paths, one world) before anything is written to the run folder
     vec = training_envs(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=predictions)
     env = vec.envs[0]  # the warm start's
-    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed + 1,
+    eval_env = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
+                             seed=seeds.derive(seed, "validation env"),
                              backend=env.backends)
     config = run_record(cfg, mode, static_rho, seed, env)
     check_resumable(out, config)

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch as th
 
+from cadence_bullet import seeds
 from cadence_bullet.config import EXPERTS
 from cadence_bullet.data.planning import by_target
 from cadence_bullet.errors import ConfigError
@@ -57,9 +58,10 @@ class Demonstrations:
 def per_world(env: CadenceNavEnv, n_paths: int, seed: int) -> list[tuple[int, int, int]]:
     """(world, paths, seed) for each of ``env``'s worlds: ``n_paths`` shared out as evenly as it
     goes (the first worlds get the remainder); world 0 keeps ``seed``, so that one world draws
-    what it always drew."""
+    what it always drew, world w > 0 ``seeds.derive(seed, "warm-start world", w)``."""
     k = len(env.worlds)
-    return [(w, n_paths // k + (w < n_paths % k), seed + 100_003 * w) for w in range(k)]
+    return [(w, n_paths // k + (w < n_paths % k), seed if w == 0 else seeds.derive(seed, "warm-start world", w))
+            for w in range(k)]
 
 
 _FORKED_JOB = None  # (env, collect) of the forked workers of _in_each_world (set before the fork)
@@ -415,12 +417,13 @@ def warm_start(model, env: CadenceNavEnv, cfg, seed: int = 0) -> dict:
     pre = {"transitions": len(demos), "accuracy": acc, "dagger": []}
     obs, expert = [demos.obs], [demos.expert]  # the aggregated labels, in parts (no copy of the whole)
     for r in range(w.dagger_rounds):
-        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=seed + 1 + r, expert=w.expert,
+        round_seed = seeds.derive(seed, "dagger round", r)
+        more_obs, more_expert = label_policy_states(env, model, w.dagger_paths, seed=round_seed, expert=w.expert,
                                                     workers=w.label_workers)
         lap("dagger_flights")
         obs.append(more_obs)
         expert.append(more_expert)
-        acc = pretrain_q_network(model, obs, expert, w.dagger_epochs, seed=seed + 1 + r,
+        acc = pretrain_q_network(model, obs, expert, w.dagger_epochs, seed=round_seed,
                                  learning_rate=w.pretrain_learning_rate)
         lap("classifier")
         pre["dagger"].append({"states": len(more_expert), "accuracy": acc})

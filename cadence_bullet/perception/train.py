@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from cadence_bullet import seeds
 from cadence_bullet.config import DEPTH_LOSSES, MDEConfig
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
@@ -197,7 +198,8 @@ def evaluate(net: SlimmableDepthNet, ds, rhos=None, batch_size: int = 32, where=
 
 def _calibration_batches(ds, cfg: MDEConfig, seed: int) -> list[torch.Tensor]:
     """The first ``cfg.bn_calibration_images`` training images of a fixed shuffle, not augmented."""
-    loader = _batches(ds, cfg.batch_size, True, seed + 7919, cfg.bn_calibration_images)
+    loader = _batches(ds, cfg.batch_size, True, seeds.derive(seed, "bn calibration"),
+                      cfg.bn_calibration_images)
     return [b["rgb"].contiguous(memory_format=memory_format(cfg.memory_format)) for b in loader]
 
 
@@ -270,7 +272,8 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
     val_ds, _ = world_splits(folders, "val")
     val_set = val_ds  # every epoch the same images: a fixed draw of cfg.val_images of them
     if cfg.val_images and cfg.val_images < len(val_ds):
-        pick = torch.randperm(len(val_ds), generator=torch.Generator().manual_seed(seed + 104729))[:cfg.val_images]
+        draw = torch.Generator().manual_seed(seeds.derive(seed, "validation images"))
+        pick = torch.randperm(len(val_ds), generator=draw)[:cfg.val_images]
         val_set = torch.utils.data.Subset(val_ds, sorted(pick.tolist()))
     h, w = parts[0].manifest["image"]["height_px"], parts[0].manifest["image"]["width_px"]
     # the folder records the activation ``auto`` chose
@@ -321,8 +324,9 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
     while state["epoch"] < cfg.epochs and state["bad_epochs"] < cfg.patience:
         epoch = state["epoch"]
         started = time.perf_counter()
-        gen.manual_seed(seed * 1000 + epoch)
-        loader = _batches(train_ds, cfg.batch_size, True, seed * 1000 + epoch, cfg.max_train_images)
+        epoch_seed = seeds.derive(seed, "epoch shuffle", epoch)
+        gen.manual_seed(epoch_seed)
+        loader = _batches(train_ds, cfg.batch_size, True, epoch_seed, cfg.max_train_images)
         sums = {r: 0.0 for r in net.rhos}
         counts = {r: 0 for r in net.rhos}
         for batch in tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress,

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from cadence_bullet import seeds
 from cadence_bullet.data.paths import PathSet, make_paths
 from cadence_bullet.nav.env import CadenceNavEnv
 from cadence_bullet.nav.evaluate import GreedyPolicy, evaluate_policy
@@ -71,10 +72,11 @@ def test_the_warm_start_over_two_worlds_shares_its_paths_out_and_keeps_one_world
     root, worlds, cfg = two_worlds
     caches, paths = _inputs(root, worlds)
     both = CadenceNavEnv(caches, paths, cfg, mode="adaptive")
-    assert per_world(both, 7, seed=5) == [(0, 4, 5), (1, 3, 5 + 100_003)]
+    world_1_seed = seeds.derive(5, "warm-start world", 1)
+    assert per_world(both, 7, seed=5) == [(0, 4, 5), (1, 3, world_1_seed)]
     demos = collect_demonstrations(both, 7, seed=5)
     first = collect_demonstrations(CadenceNavEnv(caches[0], paths[0], cfg, mode="adaptive"), 4, seed=5)
-    second = collect_demonstrations(CadenceNavEnv(caches[1], paths[1], cfg, mode="adaptive"), 3, seed=5 + 100_003)
+    second = collect_demonstrations(CadenceNavEnv(caches[1], paths[1], cfg, mode="adaptive"), 3, seed=world_1_seed)
     for k in ("depth", "vec"):
         assert np.array_equal(demos.obs[k], np.concatenate([first.obs[k], second.obs[k]]))
     assert np.array_equal(demos.expert, np.concatenate([first.expert, second.expert]))
