@@ -44,6 +44,9 @@ BACKENDS = get_args(Backend)
 """Where the env's observations come from: the observation cache, or PyBullet and the network live."""
 MapOccupancy = Literal["sticky", "evidence"]
 
+DepthEncoding = Literal["linear", "inverse"]
+DEPTH_ENCODINGS = get_args(DepthEncoding)
+
 
 def _check(cond: bool, msg: str) -> None:
     if not cond:
@@ -607,7 +610,7 @@ class DQNConfig:
     widths are learned by TD from the energy term; a dueling head where there is one width). On
     quick, adaptive, seed 0: joint 39.3 % test success at 3.9 J per path, widths the classifier's
     tie-breaks; factorised 45.8 % at 1.9 J, the best checkpoint from RL (docs/ablations.md)."""
-    depth_encoding: Literal["linear", "inverse"] = "linear"
+    depth_encoding: DepthEncoding = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
     checkpoint_steps: int = 50000
     """Steps between resumable checkpoints (model, replay buffer, curriculum, counters); the quick

@@ -5,8 +5,8 @@ which itself keeps only the task (reward, time limit, the FIFO, where episodes c
 
 - ``move(ix, iy, heading, action)`` -> (ix, iy, heading, stopped_by): one motion action with the
   drone's collision avoidance;
-- ``perceive(ix, iy, heading, rho)`` -> (policy_height_px, policy_width_px) uint8 metres in
-  [1, 255]: what the policy sees at width rho (zeros at rho = 0: no image);
+- ``perceive(ix, iy, heading, rho)`` -> (policy_height_px, policy_width_px) uint8 metres
+  (:mod:`cadence_bullet.nav.depth_codec`): what the policy sees at width rho (zeros at rho = 0: no image);
 - ``cost(rho)`` -> (energy mJ, latency ms, image acquired) of perceiving at width rho, from the
   configured energy profile (nothing for the rendered depth);
 - ``depth_cm(ix, iy, heading, rho)`` -> (H, W) uint16 centimetres at the camera's resolution: the
@@ -31,20 +31,10 @@ import numpy as np
 from cadence_bullet.config import Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.errors import ConfigError, DatasetError
+from cadence_bullet.nav import depth_codec
 from cadence_bullet.perception.predict import pred_array, predict_views
-from cadence_bullet.world.grid import Grid, cm_to_depth, depth_to_cm
+from cadence_bullet.world.grid import Grid, depth_to_cm
 from cadence_bullet.world.motion import HEADINGS_DEG
-
-
-def policy_depth(depth_cm: np.ndarray, height_px: int, width_px: int) -> np.ndarray:
-    """(N, H, W) uint16 centimetres at the camera's resolution -> (N, height_px, width_px) uint8
-    metres clipped to [1, 255], by block means (the camera's resolution is a multiple of the
-    policy's)."""
-    cm = np.asarray(depth_cm, np.float32)
-    n, h, w = cm.shape
-    if (h, w) != (height_px, width_px):
-        cm = cm.reshape(n, height_px, h // height_px, width_px, w // width_px).mean(axis=(2, 4))
-    return np.clip(cm_to_depth(cm), 1.0, 255.0).astype(np.uint8)
 
 
 class _Perception:
@@ -74,7 +64,7 @@ class _Perception:
         """(H, W) uint8 metres at the policy resolution; zeros at rho = 0 (no image)."""
         if rho == 0:
             return np.zeros(self.policy_hw, np.uint8)
-        return policy_depth(self.depth_cm(ix, iy, heading, rho)[None], *self.policy_hw)[0]
+        return depth_codec.encode(self.depth_cm(ix, iy, heading, rho)[None], *self.policy_hw)[0]
 
 
 class CacheBackend(_Perception):
@@ -144,7 +134,7 @@ class CacheBackend(_Perception):
             return np.zeros(self.policy_hw, np.uint8)
         k, r = self.cache.locate(ix, iy, heading)
         if (k, rho) not in self._maps:  # read, not mapped: only the policy-resolution maps stay in memory
-            self._maps[(k, rho)] = policy_depth(self.cache.read_chunk(self.array_name(rho), k), *self.policy_hw)
+            self._maps[(k, rho)] = depth_codec.encode(self.cache.read_chunk(self.array_name(rho), k), *self.policy_hw)
         return self._maps[(k, rho)][r]
 
 

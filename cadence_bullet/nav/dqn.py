@@ -23,6 +23,8 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, create_mlp
 from stable_baselines3.dqn.policies import MultiInputPolicy, QNetwork
 
+from cadence_bullet.nav import depth_codec
+
 
 class DepthStackExtractor(BaseFeaturesExtractor):
     """NatureCNN's layout (kernels and strides 8/4, 4/2, 3/1; ``channels`` filters, NatureCNN's
@@ -32,9 +34,9 @@ class DepthStackExtractor(BaseFeaturesExtractor):
     SB3 scales uint8 image boxes to [0, 1] before the extractor (``normalize_images=True``, its
     default); pass ``scale_depth=True`` when the policy is built with ``normalize_images=False``.
 
-    ``depth_encoding``: ``linear`` feeds metres / 255 (the near obstacles that matter then span
-    only the first few hundredths of the range); ``inverse`` feeds 1 / metres (near 1, the sky
-    1/255, a missing map 0), which spreads the near range out.
+    ``depth_encoding`` (:func:`cadence_bullet.nav.depth_codec.network_input`): ``linear`` feeds
+    metres / 255 (the near obstacles that matter then span only the first few hundredths of the
+    range); ``inverse`` feeds 1 / metres, which spreads the near range out.
 
     Where the observation holds the perceived map (``map``, (C, S, S) uint8, scaled to [0, 1] like
     the depth), a second CNN reads it (``map_channels`` filters: 4 x 4 stride 2, 4 x 4 stride 2,
@@ -69,18 +71,13 @@ class DepthStackExtractor(BaseFeaturesExtractor):
             with th.no_grad():
                 n_map = self.map_cnn(th.zeros(1, mc, mh, mw)).shape[1]
             self.map_linear = th.nn.Sequential(th.nn.Linear(n_map, map_dim), th.nn.ReLU())
-        self.scale = 1.0 / 255.0 if scale_depth else 1.0
-        if depth_encoding not in ("linear", "inverse"):
-            raise ValueError(f"depth_encoding {depth_encoding!r} is not 'linear' or 'inverse'")
-        self.inverse = depth_encoding == "inverse"
+        self.scale = 1.0 / 255.0 if scale_depth else 1.0  # SB3's own uint8 scaling, where it is off
+        depth_codec.network_input(th.zeros(1), depth_encoding)  # refuses an unknown encoding here
+        self.depth_encoding = depth_encoding
 
     def encode(self, depth: th.Tensor) -> th.Tensor:
         """The CNN's input from the depth maps as SB3 passes them (metres / 255, 0 where missing)."""
-        depth = depth.float() * self.scale
-        if not self.inverse:
-            return depth
-        metres = depth * 255.0
-        return th.where(metres > 0.5, 1.0 / metres.clamp(min=1.0), th.zeros_like(metres))
+        return depth_codec.network_input(depth.float() * self.scale, self.depth_encoding)
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
         parts = [self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()]

@@ -9,8 +9,8 @@ Observation (Dict):
 ====== ======================= =====================================================================
 key    shape, dtype            meaning
 ====== ======================= =====================================================================
-depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255], newest first; all zero where
-                               the FIFO is not yet full or the width was 0 (no image)
+depth  (tau, H, W) uint8       depth maps in metres clipped to [1, 255] (``nav.depth_codec``), newest
+                               first; all zero where the FIFO is not yet full or the width was 0 (no image)
 map    (C, S, S) uint8         with ``nav.map_in_obs``: the map the flight has built from the depth it
                                perceived, two egocentric crops (``nav.perceived_map``)
 plan   (n_motion,) uint8       with ``nav.map_plan_in_obs``: 1 for each motion that starts the shortest
@@ -59,6 +59,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from cadence_bullet import seeds
 from cadence_bullet.config import BACKENDS, MODES, Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.data.curriculum import CurriculumSampler
@@ -562,15 +563,15 @@ def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch:
 def training_envs(cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
                   static_rho: float = 1.0, seed: int = 0, model: str | None = None) -> DummyVecEnv:
     """``cfg.dqn.n_envs`` cache envs in one process (SB3's DummyVecEnv), sharing one backend (the
-    policy-resolution maps are built once, not once per env). Env k's curriculum sampler starts from
-    seed + 1000 k (SB3 reseeds env k with its seed + k when it seeds the model); ``envs[0]`` is the
-    one the warm start flies."""
+    policy-resolution maps are built once, not once per env). Env 0 is seeded with ``seed`` (it is the
+    one the warm start flies), env k's curriculum sampler with ``seeds.derive(seed, "training env",
+    k)`` (SB3 reseeds env k with its seed + k when it seeds the model)."""
     first = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=model)
 
     def make(k: int):
         if k == 0:
             return lambda: first
         return lambda: CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
-                                     seed=seed + 1000 * k, model=model, backend=first.backends)
+                                     seed=seeds.derive(seed, "training env", k), model=model, backend=first.backends)
 
     return DummyVecEnv([make(k) for k in range(cfg.dqn.n_envs)])

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cadence_bullet.nav import depth_codec
 from cadence_bullet.world.grid import goal_offsets
 from cadence_bullet.world.motion import HEADING_STEP
 
@@ -175,8 +176,8 @@ class MapGeometry:
         if not depth.any():
             return np.full(self.width_px, np.nan)
         band = depth[horizon_rows(self.height_px)]
-        # the floor's half metre back; 255 m is the sky (or beyond the camera's range)
-        horizontal = np.where(band < 255, (band + 0.5) * self._across_per_m, np.inf).min(axis=0)
+        # the floor's half metre back; the far level is the sky (or beyond the camera's range)
+        horizontal = np.where(depth_codec.is_far(band), np.inf, (band + 0.5) * self._across_per_m).min(axis=0)
         return np.where(horizontal >= self.range_m, np.inf, horizontal / self.res_m)
 
 
