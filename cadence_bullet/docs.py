@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = ("README.md", "docs/results.md")
+PAGES = ("README.md", "docs/results.md", "docs/configuration.md")
 QUICK_MODEL = "models/quick-7/mde-slim-I"
 
 
@@ -47,7 +47,69 @@ def jetson_table() -> str:
     return load_profile("jetson-orin-nano").table_md()
 
 
-BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table}
+def _field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a config dataclass (the string that follows it in the source)."""
+    import ast
+    import inspect
+    import textwrap
+
+    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    docs = {}
+    for field, after in zip(body, body[1:], strict=False):  # each statement and the next
+        if (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
+                and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)):
+            docs[field.target.id] = " ".join(after.value.value.split())
+    return docs
+
+
+def _type_name(hint) -> str:
+    """A field's type as a reader wants it: a Literal's choices, ``tuple[float, ...]``, ``int``."""
+    import typing
+
+    origin = typing.get_origin(hint)
+    if origin is typing.Literal:
+        return " or ".join(f"`{json.dumps(c)}`" for c in typing.get_args(hint))
+    if origin is not None:
+        args = ", ".join("..." if a is Ellipsis else _type_name(a) for a in typing.get_args(hint))
+        name = "optional" if origin is typing.Union else origin.__name__
+        return f"{name}[{args}]"
+    return "None" if hint is type(None) else hint.__name__
+
+
+def _cell(value) -> str:
+    text = json.dumps(value) if isinstance(value, (str, bool)) or value is None else repr(value)
+    return "`" + text.replace("|", "\\|") + "`"
+
+
+def configuration() -> str:
+    """Every key of every config section: its type, its value on each named preset, its meaning,
+    from the dataclasses and the docstrings under their fields (cadence_bullet/config.py)."""
+    import dataclasses
+    import typing
+
+    from cadence_bullet.config import PRESETS, Preset
+
+    names = list(PRESETS)
+    lines = []
+    for section in dataclasses.fields(Preset):
+        cls = type(getattr(Preset(), section.name))
+        if not dataclasses.is_dataclass(cls):
+            continue
+        docs, hints = _field_docs(cls), typing.get_type_hints(cls)
+        lines += [f"### `{section.name}`", "", " ".join((cls.__doc__ or "").split()), "",
+                  f"| key | type | {' | '.join(names)} | meaning |", "|---" * (len(names) + 3) + "|"]
+        for f in dataclasses.fields(cls):
+            values = [getattr(getattr(PRESETS[n], section.name), f.name) for n in names]
+            cells = [_cell(v) for v in values]
+            type_name = _type_name(hints[f.name])
+            lines.append(f"| `{f.name}` | {type_name} | {' | '.join(cells)} | {docs.get(f.name, '')} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table,
+                                        "configuration": configuration}
 
 
 def _pattern(name: str) -> re.Pattern:

@@ -42,3 +42,16 @@ def test_no_page_narrates_rounds():
     for page in DOCS:
         hits = words.findall((REPO / page).read_text())
         assert not hits, f"{page}: {hits[:3]}"
+
+
+def test_every_config_key_has_a_meaning_on_the_configuration_page():
+    import dataclasses
+
+    from cadence_bullet.config import Preset
+    from cadence_bullet.docs import _field_docs
+
+    for section in dataclasses.fields(Preset):
+        cls = type(getattr(Preset(), section.name))
+        if dataclasses.is_dataclass(cls):
+            missing = {f.name for f in dataclasses.fields(cls)} - set(_field_docs(cls))
+            assert not missing, f"{section.name}: no docstring under {sorted(missing)} (config.py)"
