@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cadence_bullet.config import Preset
+from cadence_bullet.config import BACKENDS, Preset
 from cadence_bullet.data.cache import Cache
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.nav import depth_codec
@@ -209,3 +209,34 @@ class LiveBackend(_Perception):
 
         if p.isConnected(self.scene.client):
             p.disconnect(self.scene.client)
+
+
+def open_backends(cache_dirs: list, n_worlds: int, cfg: Preset, ground_truth: bool, model: str | None = None,
+                  backend: str | CacheBackend | list = "cache", world_dir: str | Path | None = None,
+                  model_dir: str | Path | None = None) -> list:
+    """One backend per world: ``backend`` names the kind (``cache`` over ``cache_dirs``; ``live``
+    for one world, its world and model by default the ones its cache was built from), or is a
+    CacheBackend (a list of them) to share, since a backend holds no episode state."""
+    if isinstance(backend, CacheBackend) or (isinstance(backend, list) and backend):
+        backends = list(backend) if isinstance(backend, list) else [backend]
+        if any(b.ground_truth != ground_truth for b in backends):
+            raise ConfigError(f"a shared backend of ground_truth={not ground_truth} for ground_truth={ground_truth}")
+    elif backend == "cache":
+        backends = [CacheBackend(c, cfg, ground_truth, model) for c in cache_dirs]
+    elif backend == "live":
+        if n_worlds > 1:
+            raise ConfigError("the live backend flies one world: give one cache and one path set")
+        cache_dir = cache_dirs[0]
+        if world_dir is None or (model_dir is None and not ground_truth):  # the cache's world and model
+            manifest = Cache(cache_dir).manifest if cache_dir is not None else {}
+            world_dir = world_dir or manifest.get("world_dir")
+            sha = model or manifest.get("latest_predictions")
+            model_dir = model_dir or manifest.get("predictions", {}).get(sha, {}).get("model")
+        if world_dir is None:
+            raise ConfigError("the live backend needs world_dir (or a cache_dir that names its world)")
+        backends = [LiveBackend(world_dir, cfg, ground_truth, model_dir)]
+    else:
+        raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
+    if len(backends) != n_worlds:
+        raise ConfigError(f"{len(backends)} backends for {n_worlds} path sets")
+    return backends

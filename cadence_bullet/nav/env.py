@@ -27,14 +27,16 @@ vec    (v * tau,) float32      per step, newest first: distance to the target, b
                                mapped into [0.1, 1] so that 0 means missing (v = nav.vec_per_step)
 ====== ======================= =====================================================================
 
-Reward: +goal_reward at the goal (2D distance <= goal radius, terminates); -timeout_penalty when
-the time limit ceil(k x A* length) is hit (truncates); otherwise -d x distance_scale - E(rho) x
-energy_scale - step_penalty, with E from the configured energy profile for the width that the
-action chose (the width of the next perception, the paper's G(t+1)). With ``nav.shaping_per_action``
-> 0, training episodes add potential-based shaping gamma Phi(s') - Phi(s), Phi = -scale x the
-planner's actions to the goal (it leaves the optimal policy unchanged; validation and test see the
-plain reward). Collisions are avoided by the
-motion model and never end an episode.
+Reward (``nav.reward``): +goal_reward at the goal (2D distance <= goal radius, terminates);
+-timeout_penalty when the time limit ceil(k x A* length) is hit (truncates); otherwise -d x
+distance_scale - E(rho) x energy_scale - step_penalty, with E from the configured energy profile for
+the width that the action chose (the width of the next perception, the paper's G(t+1)). With
+``nav.shaping_per_action`` > 0, training episodes add potential-based shaping (validation and test
+see the plain reward). Collisions are avoided by the motion model and never end an episode.
+
+The parts: ``nav.backends`` (motion and depth), ``nav.worlds`` (each world's path sets, lookups
+and experts), ``nav.observation`` (the vector and the space), ``nav.reward``; the env keeps the
+episode (its FIFO, its map), where episodes come from, and the step.
 
 Several worlds (``cache_dir`` and ``paths_dir`` lists of the same length, worlds of one preset):
 training episodes come from the training paths of every world (the curriculum's levels pool
@@ -60,22 +62,17 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cadence_bullet import seeds
-from cadence_bullet.config import BACKENDS, MODES, Preset
-from cadence_bullet.data.cache import Cache
+from cadence_bullet.config import MODES, Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
-from cadence_bullet.data.paths import load_path_sets
-from cadence_bullet.errors import ConfigError, DatasetError
-from cadence_bullet.nav.backends import CacheBackend, LiveBackend
+from cadence_bullet.errors import ConfigError
+from cadence_bullet.nav import observation, reward
+from cadence_bullet.nav.backends import CacheBackend, open_backends
 from cadence_bullet.nav.map_planner import PerceivedRoute
-from cadence_bullet.nav.perceived_map import MapGeometry, PerceivedMap
+from cadence_bullet.nav.perceived_map import PerceivedMap
+from cadence_bullet.nav.worlds import check_one_preset, load_world
 from cadence_bullet.sim.pose_sensor import PoseSensor
 from cadence_bullet.world.grid import in_goal_disk
-from cadence_bullet.world.motion import HEADING_STEP, HEADINGS_DEG, move_heading
-
-
-def _unit(v: float) -> float:
-    """Map v in [0, 1] into [0.1, 1] (0 is reserved for 'missing')."""
-    return 0.1 + 0.9 * min(max(v, 0.0), 1.0)
+from cadence_bullet.world.motion import HEADING_STEP, move_heading
 
 
 @dataclass
@@ -114,31 +111,6 @@ class Episode:
     """The route planned on that map (``nav.map_plan_in_obs``)."""
 
 
-@dataclass
-class NavWorld:
-    """One world an env flies in: its backend, its path sets and the lookups made from them."""
-
-    backend: CacheBackend | LiveBackend
-    paths_dir: Path
-    paths_request: dict
-    paths: dict
-    """split -> PathSet."""
-    range_values: list | None
-    """[heading][ix][iy] -> the 3 range values of the vector (``nav.range_in_vec``), else None."""
-    planner: object = None
-    """The planner on this world's motion model, built on first use."""
-    seen_map: object = None
-    """The seen-map expert's knowledge of this world (``data.seen_map.SeenMap``), built on first use."""
-    map_geometry: MapGeometry | None = None
-    """How perceived depth maps project onto this world's grid (``nav.map_in_obs``)."""
-    movable: np.ndarray | None = None
-    """(4, n, n, n_motion) uint8: which motions move the drone from each state (``nav.mask_blocked_moves``)."""
-
-    @property
-    def name(self) -> str:
-        return self.backend.world_dir.name
-
-
 def _as_list(v) -> list:
     return list(v) if isinstance(v, (list, tuple)) else [v]
 
@@ -171,44 +143,13 @@ class CadenceNavEnv(gym.Env):
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
-        gt = mode == "ground_truth"
         caches, paths_dirs = _as_list(cache_dir), _as_list(paths_dir)
         if len(caches) != len(paths_dirs):
             raise ConfigError(f"{len(caches)} caches for {len(paths_dirs)} path sets: give one of each per world")
-        if isinstance(backend, CacheBackend) or (isinstance(backend, list) and backend):
-            # shared by envs stepped side by side (training_envs)
-            backends = _as_list(backend)
-            if any(b.ground_truth != gt for b in backends):
-                raise ConfigError(f"a shared backend of ground_truth={not gt} for mode {mode!r}")
-        elif backend == "cache":
-            backends = [CacheBackend(c, cfg, gt, model) for c in caches]
-        elif backend == "live":
-            if len(paths_dirs) > 1:
-                raise ConfigError("the live backend flies one world: give one cache and one path set")
-            cache_dir = caches[0]
-            if world_dir is None or (model_dir is None and not gt):  # the cache's world and model
-                manifest = Cache(cache_dir).manifest if cache_dir is not None else {}
-                world_dir = world_dir or manifest.get("world_dir")
-                sha = model or manifest.get("latest_predictions")
-                model_dir = model_dir or manifest.get("predictions", {}).get(sha, {}).get("model")
-            if world_dir is None:
-                raise ConfigError("the live backend needs world_dir (or a cache_dir that names its world)")
-            backends = [LiveBackend(world_dir, cfg, gt, model_dir)]
-        else:
-            raise ConfigError(f"backend {backend!r} is not one of {', '.join(BACKENDS)}")
-        if len(backends) != len(paths_dirs):
-            raise ConfigError(f"{len(backends)} backends for {len(paths_dirs)} path sets")
-        self.worlds = [self._load_world(b, p, backend) for b, p in zip(backends, paths_dirs, strict=True)]
-        first = self.worlds[0]
-        for w in self.worlds[1:]:
-            a, b = first.paths_request.get("world", {}), w.paths_request.get("world", {})
-            if a.get("preset") != b.get("preset") or w.backend.n != first.backend.n:
-                raise ConfigError(f"{first.backend.world_dir} (preset {a.get('preset', '?')}) and "
-                                  f"{w.backend.world_dir} (preset {b.get('preset', '?')}): the worlds of one "
-                                  "policy must be of one preset")
-            if w.backend.alpha != first.backend.alpha:
-                raise ConfigError(f"{w.backend.world_dir}: its cache's predictions are of alpha {w.backend.alpha}, "
-                                  f"{first.backend.world_dir}'s of alpha {first.backend.alpha}")
+        backends = open_backends(caches, len(paths_dirs), cfg, mode == "ground_truth", model, backend, world_dir,
+                                 model_dir)
+        self.worlds = [load_world(b, p, cfg) for b, p in zip(backends, paths_dirs, strict=True)]
+        check_one_preset(self.worlds)
         self.use_world(0)
         self.n_motion = len(self.motion.actions)
         self.alpha = self.backend.alpha
@@ -218,16 +159,8 @@ class CadenceNavEnv(gym.Env):
         else:
             self.rhos = (float(static_rho),) if mode == "static" else (1.0,)
             self.action_space = spaces.Discrete(self.n_motion)
-        t, h, w = self.nav.tau, self.nav.policy_height_px, self.nav.policy_width_px
-        parts = {"depth": spaces.Box(0, 255, (t, h, w), np.uint8),
-                 "vec": spaces.Box(0.0, 1.0, (self.nav.vec_per_step * t,), np.float32)}
-        if self.nav.map_in_obs:
-            parts["map"] = spaces.Box(0, 255, self.world.map_geometry.shape, np.uint8)
-        if self.nav.map_plan_in_obs:
-            parts["plan"] = spaces.Box(0, 1, (self.n_motion,), np.uint8)
-        if self.nav.mask_blocked_moves:
-            parts["movable"] = spaces.Box(0, 1, (self.n_motion,), np.uint8)
-        self.observation_space = spaces.Dict(parts)
+        self.observation_space = observation.observation_space(
+            self.nav, self.n_motion, self.world.map_geometry.shape if self.nav.map_in_obs else None)
         self._move_cells = [int(s) for s in self.motion.steps]  # cells each motion action asks for
         # the curriculum's levels pool every world's training paths: a path's id is its index after
         # the training paths of the worlds before its own (one world: the id is the index)
@@ -239,28 +172,6 @@ class CadenceNavEnv(gym.Env):
         self.pose_sensor = PoseSensor.from_config(cfg.drone, seed)
         self._cursor = {"val": 0, "test": 0}
         self._episode: Episode | None = None
-
-    def _load_world(self, backend, paths_dir, backend_name) -> NavWorld:
-        """One world's path sets, checked against its backend's world and motion."""
-        paths_manifest, paths = load_path_sets(paths_dir)
-        req = paths_manifest["request"]
-        if req["world_json_sha256"] != backend.world_sha256:
-            w = req.get("world", {})
-            raise DatasetError(f"{paths_dir}: planned on another world (preset {w.get('preset', '?')}, seed "
-                               f"{w.get('seed', '?')}) than the {backend_name} backend's {backend.world_dir}; "
-                               "give a path set and a cache of the same world")
-        if req.get("moves") != backend.moves_key:
-            raise DatasetError(f"{paths_dir}: planned with other drone motion settings than these (moves "
-                               f"{req.get('moves')} vs {backend.moves_key}); rerun scripts/make_paths.py")
-        ranges = self._range_table(backend.motion) if self.nav.range_in_vec else None
-        movable = self._movable_table(backend.motion) if self.nav.mask_blocked_moves else None
-        geometry = None
-        if self.nav.map_in_obs:
-            nav, cam = self.nav, self.cfg.camera
-            geometry = MapGeometry(backend.n, backend.res, nav.policy_width_px, nav.policy_height_px, cam.hfov_deg,
-                                   cam.depth_kind == "planar", nav.map_range_m, nav.map_cells, nav.map_visits,
-                                   self.cfg.world.safety_margin_m, nav.map_occupancy)
-        return NavWorld(backend, Path(paths_dir), req, paths, ranges, map_geometry=geometry, movable=movable)
 
     def use_world(self, k: int) -> None:
         """Make world ``k`` the current one: its backend, grid, motion and path sets."""
@@ -287,58 +198,17 @@ class CadenceNavEnv(gym.Env):
         self._episode = e
 
     def _vec(self, e: Episode) -> np.ndarray:
-        """(nav.vec_per_step,) float32 of the module docstring: the pose part from the GPS/IMU
-        reading of the drone's pose (exact where the pose sensor's noise is 0), the ranges and the
-        last move from the drone's own avoidance."""
-        values = self._pose_vec(e) if self.nav.absolute_pose_in_vec else self._pose_vec(e)[:2]
+        """(nav.vec_per_step,) float32 of the module docstring (:mod:`cadence_bullet.nav.observation`):
+        the pose part from the GPS/IMU reading of the drone's pose, the ranges and the last move from
+        the drone's own avoidance."""
+        pose = observation.pose_values(self.grid, self.pose_sensor, self.nav.egocentric_bearing, e.ix, e.iy,
+                                       e.heading, e.tx, e.ty)
+        values = pose if self.nav.absolute_pose_in_vec else pose[:2]
         if self.nav.range_in_vec:
             values += self._range_values[e.heading][e.ix][e.iy]
         if self.nav.last_move_in_vec:
-            values += [_unit(float(e.last_stopped)), _unit(e.last_share)]
+            values += [observation.unit(float(e.last_stopped)), observation.unit(e.last_share)]
         return np.array(values, np.float32)
-
-    @staticmethod
-    def _range_table(motion) -> list:
-        """[heading][ix][iy] -> [forward, right, left]: the avoidance's free distance from each cell
-        of ``motion``'s world over the longest move, mapped by ``_unit`` (nested lists: the
-        per-step lookup is the hot path)."""
-        longest = max(int(s) for s in motion.steps)
-        share = np.minimum(motion.run, longest) / longest  # (4, n, n)
-        per_heading = [np.stack([share[h], share[(h - 1) % 4], share[(h + 1) % 4]], axis=-1) for h in range(4)]
-        return (0.1 + 0.9 * np.clip(np.stack(per_heading), 0.0, 1.0)).tolist()  # _unit, on arrays
-
-    @staticmethod
-    def _movable_table(motion) -> np.ndarray:
-        """(4, n, n, n_motion) uint8: 1 where the motion moves the drone from (heading, ix, iy) at
-        all: a rotation always, a move where the avoidance's free distance in its direction is at
-        least one cell."""
-        table = np.ones((4, motion.n, motion.n, len(motion.actions)), np.uint8)
-        for a, act in enumerate(motion.actions):
-            if motion.steps[a]:
-                for h in range(4):
-                    table[h, :, :, a] = motion.run[move_heading(h, act.kind)] >= 1
-        return table
-
-    def _pose_vec(self, e: Episode) -> list[float]:
-        """The 4 values: distance and bearing to the target, distance to the edge ahead, heading."""
-        if self.pose_sensor.noiseless:  # the same values as read() gives without noise, minus its arrays
-            (x, y), yaw, h = self.grid.centre(e.ix, e.iy), HEADINGS_DEG[e.heading], e.heading
-        else:
-            x, y, _, yaw = self.pose_sensor.read(*self.grid.centre(e.ix, e.iy), self.grid.alt_m,
-                                                 HEADINGS_DEG[e.heading])
-            h = int(round(yaw / 90.0)) % 4  # the heading the reading is nearest
-        tx, ty = self.grid.centre(e.tx, e.ty)
-        dist = math.hypot(tx - x, ty - y)
-        bearing = math.atan2(ty - y, tx - x)
-        if self.nav.egocentric_bearing:
-            # relative to the heading and shifted by half a turn: straight ahead maps to the middle of
-            # the range (0.55) and the wrap-around lies behind the drone, not in front of it
-            bearing = bearing - math.radians(yaw) + math.pi
-        sx, sy = HEADING_STEP[h]
-        half = self.size_m / 2
-        ahead = (half - x if sx > 0 else x + half) if sx else (half - y if sy > 0 else y + half)
-        return [_unit(dist / (self.size_m * math.sqrt(2))), _unit((bearing % (2 * math.pi)) / (2 * math.pi)),
-                _unit(min(max(ahead, 0.0), self.size_m) / self.size_m), _unit(h / 3)]
 
     # -- gym API ---------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -428,13 +298,8 @@ class CadenceNavEnv(gym.Env):
         return np.tile(motions, len(self.rhos) if self.mode == "adaptive" else 1)
 
     def _potential(self, e: Episode) -> float:
-        """The shaping potential -shaping_per_action x the planner's actions to the goal from the
-        drone's state (a state the goal cannot be reached from counts one more than the farthest)."""
-        ctg = self._cost_to_go(e)
-        actions = int(ctg[self.motion.state_index(e.ix, e.iy, e.heading)])
-        if actions < 0:
-            actions = int(ctg.max()) + 1
-        return -self.nav.shaping_per_action * actions
+        """The shaping potential of the drone's state (:func:`cadence_bullet.nav.reward.potential`)."""
+        return reward.potential(self.nav, self._cost_to_go(e), int(self.motion.state_index(e.ix, e.iy, e.heading)))
 
     def _cost_to_go(self, e: Episode) -> np.ndarray:
         """The planner's actions to ``e``'s goal from every state, looked up once per episode
@@ -445,24 +310,12 @@ class CadenceNavEnv(gym.Env):
 
     @property
     def planner(self):
-        """The planner on the current world's motion model (built on first use; it remembers
-        recent targets' cost-to-go)."""
-        from cadence_bullet.data.planning import Planner
-
-        if self.world.planner is None:
-            self.world.planner = Planner(self.motion, self.res, self.cfg.paths.goal_radius_m)
+        """The planner on the current world's motion model (``NavWorld.planner``)."""
         return self.world.planner
 
     @property
     def seen_map(self):
-        """The seen-map expert on the current world (:class:`cadence_bullet.data.seen_map.SeenMap`:
-        the camera's field of view and range, the distance sensor's range), built on first use."""
-        from cadence_bullet.data.seen_map import SeenMap
-
-        if self.world.seen_map is None:
-            c = self.cfg
-            self.world.seen_map = SeenMap(self.motion, c.paths.goal_radius_m, c.camera.hfov_deg, c.camera.max_range_m,
-                                          c.drone.range_max_m)
+        """The seen-map expert on the current world (``NavWorld.seen_map``)."""
         return self.world.seen_map
 
     def cell_centre(self, ix: int, iy: int) -> tuple[float, float]:
@@ -503,22 +356,14 @@ class CadenceNavEnv(gym.Env):
         e.steps += 1
         energy, latency, acquired = self.backend.cost(rho)
         self._push(rho)
-        d = math.hypot((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res)
-        nav = self.nav
-        terminated = bool(in_goal_disk((e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res,
-                                       self.cfg.paths.goal_radius_m))
+        dx, dy = (e.tx - e.ix) * self.res, (e.ty - e.iy) * self.res
+        terminated = bool(in_goal_disk(dx, dy, self.cfg.paths.goal_radius_m))
         truncated = not terminated and e.steps >= e.max_steps
-        if terminated:
-            reward, reason = nav.goal_reward, "goal"
-        elif truncated:
-            reward, reason = -nav.timeout_penalty, "time_limit"
-        else:
-            reward = -d * nav.distance_scale_per_m - energy * nav.energy_scale_per_mj - nav.step_penalty
-            reason = None
-        if shaped:  # F = gamma Phi(s') - Phi(s), Phi = 0 at the goal (Ng et al. 1999)
-            reward += self.cfg.dqn.gamma * (0.0 if terminated else self._potential(e)) - potential_before
+        r, reason = reward.step_reward(self.nav, math.hypot(dx, dy), energy, terminated, truncated)
+        if shaped:
+            r += reward.shaping(self.cfg.dqn.gamma, potential_before, self._potential(e), terminated)
         info = self._info(rho, energy, latency, acquired, stopped is not None, reason)
-        return self._obs(), float(reward), bool(terminated), bool(truncated), info
+        return self._obs(), float(r), bool(terminated), bool(truncated), info
 
     # -- curriculum, driven by a trainer through env_method --------------------------------
     def set_curriculum_unlocked(self, unlocked: int) -> None:

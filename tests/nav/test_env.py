@@ -229,7 +229,7 @@ def test_range_and_last_move_in_the_vector(nav_data):
     from gymnasium.utils.env_checker import check_env
 
     from cadence_bullet.config import apply_overrides
-    from cadence_bullet.nav.env import _unit
+    from cadence_bullet.nav.observation import unit as _unit
 
     cache, paths, cfg = nav_data
     rich = apply_overrides(cfg, {"nav": {"range_in_vec": True, "last_move_in_vec": True}})
