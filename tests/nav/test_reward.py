@@ -29,6 +29,7 @@ def test_the_shaping_telescopes_along_a_flight_to_minus_the_start_potential():
     rng = np.random.default_rng(0)
     for _ in range(20):
         phis = list(-rng.integers(1, 30, rng.integers(2, 12)).astype(float))
-        total = sum(reward.shaping(1.0, before, after, False) for before, after in zip(phis[:-1], phis[1:]))
+        steps = zip(phis[:-1], phis[1:], strict=True)
+        total = sum(reward.shaping(1.0, before, after, False) for before, after in steps)
         total += reward.shaping(1.0, phis[-1], -99.0, True)  # the goal's potential is 0, whatever is passed
         assert total == pytest.approx(-phis[0])
