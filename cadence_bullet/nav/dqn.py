@@ -75,14 +75,19 @@ class DepthStackExtractor(BaseFeaturesExtractor):
         depth_codec.network_input(th.zeros(1), depth_encoding)  # refuses an unknown encoding here
         self.depth_encoding = depth_encoding
 
+    def _scaled(self, image: th.Tensor) -> th.Tensor:
+        """A uint8 image box as SB3 passes it, in [0, 1]: as it is where SB3 has scaled it already
+        (no copy of the batch), else scaled here."""
+        return image.float() if self.scale == 1.0 else image.float() * self.scale
+
     def encode(self, depth: th.Tensor) -> th.Tensor:
         """The CNN's input from the depth maps as SB3 passes them (metres / 255, 0 where missing)."""
-        return depth_codec.network_input(depth.float() * self.scale, self.depth_encoding)
+        return depth_codec.network_input(self._scaled(depth), self.depth_encoding)
 
     def forward(self, obs: dict[str, th.Tensor]) -> th.Tensor:
         parts = [self.linear(self.cnn(self.encode(obs["depth"]))), obs["vec"].float()]
         if self.map_cnn is not None:
-            parts.append(self.map_linear(self.map_cnn(obs["map"].float() * self.scale)))
+            parts.append(self.map_linear(self.map_cnn(self._scaled(obs["map"]))))
         if "plan" in obs:
             parts.append(obs["plan"].float())
         return th.cat(parts, dim=1)
