@@ -291,7 +291,7 @@ def _predictions_name(choice: str | None) -> str | None:
     if choice is None:
         return None
     if Path(choice).is_dir():
-        from cadence_bullet.perception.train import model_checksum
+        from cadence_bullet.perception.model_folder import model_checksum
 
         return model_checksum(choice)
     if len(choice) == 16 and all(c in "0123456789abcdef" for c in choice):

@@ -21,7 +21,7 @@ QUICK_MODEL = "models/quick-7/mde-slim-I"
 
 def depth_network() -> str:
     """The committed quick depth network's test scores per width, from its metrics files."""
-    from cadence_bullet.perception.train import model_spec
+    from cadence_bullet.perception.model_folder import model_spec
 
     folder = REPO / QUICK_MODEL
     own = json.loads((folder / "metrics.json").read_text())["test"]

@@ -34,7 +34,7 @@ def fly(run_dir: str | Path, split: str = "test", path: int = 0, backend: str = 
     Raises:
         ConfigError: ``path`` is not a path of the split.
     """
-    from cadence_bullet.nav.algorithms import load_model
+    from cadence_bullet.nav.algorithms import load_policy
     from cadence_bullet.nav.checkpoints import model_file
     from cadence_bullet.nav.run import load_run, run_env
 
@@ -43,7 +43,7 @@ def fly(run_dir: str | Path, split: str = "test", path: int = 0, backend: str = 
     env = run_env(record, cfg, backend=backend)
     if not 0 <= path < len(env.paths[split]):
         raise ConfigError(f"--path {path}: the {split} split of {run} has paths 0..{len(env.paths[split]) - 1}")
-    model = load_model(model_file(run, checkpoint), record["model_class"])
+    model = load_policy(model_file(run, checkpoint), record["model_class"])
     obs, info = env.reset(options={"split": split, "index": path})
     e = env.episode
     episode = {"start": (e.ix, e.iy), "target": (e.tx, e.ty), "occupied": np.asarray(env.motion.occupied, bool),

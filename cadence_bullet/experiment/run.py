@@ -44,8 +44,9 @@ def _depth_networks(plan: Plan, log) -> dict[str, str]:
     """Train, evaluate and predict every depth network; returns name -> its predictions' name."""
     import torch
 
+    from cadence_bullet.perception.model_folder import model_checksum
     from cadence_bullet.perception.predict import predict_into_cache
-    from cadence_bullet.perception.train import evaluate_model, model_checksum, train_mde
+    from cadence_bullet.perception.train import evaluate_model, train_mde
 
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     names = {}
@@ -173,7 +174,7 @@ def _setup(plan: Plan) -> str:
 def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     from cadence_bullet.analysis.claims import paper_claims, study_page
     from cadence_bullet.analysis.report import nav_report
-    from cadence_bullet.perception.train import model_spec
+    from cadence_bullet.perception.model_folder import model_spec
 
     cfg, seconds = plan.cfg, {}
     started = time.perf_counter()

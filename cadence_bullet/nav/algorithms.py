@@ -1,7 +1,7 @@
 """Which off-policy algorithm trains the policy (``dqn.algorithm``), built and loaded in one place.
 
 ``make_model(env, cfg)`` is what the trainer, the benchmark and the tests build a model with;
-``load_model`` reads a saved one back with the class it was saved from. A new variant is one more
+``load_policy`` reads a saved one back with the class it was saved from. A new variant is one more
 entry in ``ALGORITHMS`` (and the config's ``Algorithm`` literal).
 """
 
@@ -59,6 +59,6 @@ def make_model(env, cfg: Preset, seed: int = 0, tensorboard_log: str | Path | No
                                                             "map_dim": d.map_features}, **head}, **extra)
 
 
-def load_model(path: str | Path, class_name: str = "DQfD", env=None):
+def load_policy(path: str | Path, class_name: str = "DQfD", env=None):
     """A saved model, loaded with its class (a run folder's ``model_class``)."""
     return CLASSES[class_name].load(path, env=env)

@@ -173,7 +173,7 @@ class LiveBackend(_Perception):
         else:
             if model_dir is None:
                 raise ConfigError("the live backend needs model_dir (the depth network) outside ground_truth mode")
-            from cadence_bullet.perception.train import load_model, model_spec
+            from cadence_bullet.perception.model_folder import load_model, model_spec
 
             self.net = load_model(model_dir)
             spec = model_spec(model_dir)

@@ -197,7 +197,7 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     import numpy as np
 
     from cadence_bullet.fsutil import atomic_write_json
-    from cadence_bullet.nav.algorithms import load_model
+    from cadence_bullet.nav.algorithms import load_policy
     from cadence_bullet.nav.checkpoints import CHECKPOINTS, checkpoint_record, model_file
     from cadence_bullet.nav.evaluate import evaluate_policy
 
@@ -216,7 +216,7 @@ def evaluate_run(run_dir: str | Path, split: str = "test", backend: str = "cache
     if scored != "last" and not (run / CHECKPOINTS[scored]).is_file():
         raise CadenceError(f"{run}: no {CHECKPOINTS[scored]} (the {checkpoint} model) in this run folder")
     path = model_file(run, scored)
-    model = load_model(path, record["model_class"])
+    model = load_policy(path, record["model_class"])
     summary, records = evaluate_policy(model, env, split, n_paths)
     summary["backend"] = backend
     summary["scored"] = checkpoint_record(run, scored, path)

@@ -37,7 +37,7 @@ from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.errors import CadenceError
 from cadence_bullet.fsutil import atomic_write_json
 from cadence_bullet.nav import checkpoints
-from cadence_bullet.nav.algorithms import load_model, make_model
+from cadence_bullet.nav.algorithms import load_policy, make_model
 from cadence_bullet.nav.callbacks import CurriculumCallback, ValidationCallback
 from cadence_bullet.nav.env import CadenceNavEnv, training_envs
 from cadence_bullet.nav.evaluate import evaluate_policy
@@ -126,7 +126,7 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     state = checkpoints.read_state(out)
     if (state and "checkpoint" in state) or (out / "pretrained.zip").is_file():  # resume
         resume_rl = bool(state and "checkpoint" in state)
-        model = load_model(checkpoints.model_file(out, "last" if resume_rl else "warm_start"), config["model_class"],
+        model = load_policy(checkpoints.model_file(out, "last" if resume_rl else "warm_start"), config["model_class"],
                            vec)
         reset = not resume_rl
         if resume_rl:
@@ -164,13 +164,13 @@ def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, 
     atomic_write_json(out / "validation.json", validation.history)
     scored = "best" if (out / checkpoints.CHECKPOINTS["best"]).is_file() else "last"
     best_file = checkpoints.model_file(out, scored)
-    best = load_model(best_file, config["model_class"], vec)
+    best = load_policy(best_file, config["model_class"], vec)
     started = time.perf_counter()
     test_summary, records = evaluate_policy(best, eval_env, "test")
     test_summary["scored"] = checkpoints.checkpoint_record(out, scored, best_file)
     timing["test_s"] = round(time.perf_counter() - started, 1)
     if (out / "pretrained.zip").is_file():  # what RL bought over its warm start, on the same paths
-        warm = load_model(checkpoints.model_file(out, "warm_start"), config["model_class"], vec)
+        warm = load_policy(checkpoints.model_file(out, "warm_start"), config["model_class"], vec)
         test_summary["warm_start"] = {k: v for k, v in evaluate_policy(warm, eval_env, "test")[0].items()
                                       if k != "success_per_level"}
     timing["peak_rss_gb"] = max(timing.get("peak_rss_gb", 0.0), peak_rss_gb())  # over every resume

@@ -23,7 +23,8 @@ from cadence_bullet.config import ExperimentConfig, MDEConfig
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 from cadence_bullet.outputs import owns_output
 from cadence_bullet.perception.metrics import NEAR_RANGE_M
-from cadence_bullet.perception.train import evaluate, load_model, model_spec, train_mde
+from cadence_bullet.perception.model_folder import load_model, model_spec
+from cadence_bullet.perception.train import evaluate, train_mde
 
 REPORTED = ("r2", "r2_no_sky", "abs_rel", "rmse", "delta1", "near_abs_rel", "near_delta1", "near_m")
 """The metrics (perception.metrics.DepthMetrics) kept per width in results.json and the table."""

@@ -15,7 +15,7 @@ from cadence_bullet.data.cache import Cache, chunk_name
 from cadence_bullet.data.shards import npy_bytes, run_jobs
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
 from cadence_bullet.outputs import owns_output
-from cadence_bullet.perception.train import load_model, model_checksum, model_spec
+from cadence_bullet.perception.model_folder import load_model, model_checksum, model_spec
 from cadence_bullet.world.grid import depth_to_cm
 
 

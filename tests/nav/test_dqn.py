@@ -486,8 +486,9 @@ def test_a_policy_sees_the_predictions_it_names_and_keeps_them_on_resume(nav_dat
 
     from cadence_bullet.cli import main
     from cadence_bullet.config import apply_overrides
+    from cadence_bullet.perception.model_folder import model_checksum
     from cadence_bullet.perception.predict import predict_into_cache
-    from cadence_bullet.perception.train import model_checksum, train_mde
+    from cadence_bullet.perception.train import train_mde
 
     cache, paths, cfg = nav_data
     first = cache.parent / "model"
@@ -568,7 +569,7 @@ def test_training_envs_share_one_backend_and_train_at_the_replay_ratio(nav_data,
     gradient_steps of batch_size every train_freq steps of each env (the config's replay ratio)."""
     import dataclasses
 
-    from cadence_bullet.nav.algorithms import load_model, make_model
+    from cadence_bullet.nav.algorithms import load_policy, make_model
     from cadence_bullet.nav.env import training_envs
 
     cache, paths, cfg = nav_data
@@ -585,7 +586,7 @@ def test_training_envs_share_one_backend_and_train_at_the_replay_ratio(nav_data,
     rounds = len(range(30, 300, 2 * 3))
     assert abs(model._n_updates - rounds * d.gradient_steps) <= d.gradient_steps
     model.save(tmp_path / "m.zip")
-    loaded = load_model(tmp_path / "m.zip", "DoubleDQN", vec)
+    loaded = load_policy(tmp_path / "m.zip", "DoubleDQN", vec)
     obs = vec.reset()
     assert (loaded.predict(obs, deterministic=True)[0] == model.predict(obs, deterministic=True)[0]).all()
 

@@ -310,7 +310,7 @@ def test_shaping_adds_the_potential_difference_in_training_only(nav_data):
 
 def test_a_floored_width_is_priced_at_the_static_size_of_equal_work(env, nav_data):
     from cadence_bullet.data.cache import Cache
-    from cadence_bullet.perception.train import model_spec
+    from cadence_bullet.perception.model_folder import model_spec
 
     cache, _, cfg = nav_data
     spec = model_spec(cache.parent / "model")

@@ -110,9 +110,9 @@ def test_a_policy_trained_on_two_worlds_records_both_and_is_tested_on_a_third(tw
     assert main(["evaluate", "--run", str(run), "--world", names[1], "--paths", str(whole)]) == 0
     other = json.loads((run / "eval_test_on_tiny-8_paths-whole.json").read_text())
     env = CadenceNavEnv(root / "caches" / "tiny-8", whole, cfg, mode="adaptive")
-    from cadence_bullet.nav.algorithms import load_model
+    from cadence_bullet.nav.algorithms import load_policy
 
-    direct, _ = evaluate_policy(load_model(run / "best_model.zip", record["model_class"]), env, "test")
+    direct, _ = evaluate_policy(load_policy(run / "best_model.zip", record["model_class"]), env, "test")
     assert other["summary"]["success_rate"] == direct["success_rate"] and other["summary"]["world"] == names[1]
     assert main(["train", "--resume", str(run), "--timesteps", "400", "--quiet", "--threads", "1"]) == 0
 

@@ -37,8 +37,8 @@ def _views() -> np.ndarray:
 
 def write() -> None:
     from cadence_bullet.fsutil import atomic_write_npz
+    from cadence_bullet.perception.model_folder import load_model
     from cadence_bullet.perception.predict import predict_views
-    from cadence_bullet.perception.train import load_model
 
     net = load_model(MODEL)
     rgb = _views()
@@ -50,8 +50,8 @@ def write() -> None:
 def test_the_committed_depth_network_predicts_what_it_did_when_committed():
     import torch
 
+    from cadence_bullet.perception.model_folder import load_model
     from cadence_bullet.perception.predict import predict_views
-    from cadence_bullet.perception.train import load_model
 
     torch.set_num_threads(1)
     net = load_model(MODEL)

@@ -13,8 +13,9 @@ from cadence_bullet.config import apply_overrides, get_preset
 from cadence_bullet.data.collect import collect_rgbd
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.perception.metrics import DepthMetrics
+from cadence_bullet.perception.model_folder import load_model, model_spec
 from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
-from cadence_bullet.perception.train import load_model, make_optimizer, model_spec, train_mde, train_step
+from cadence_bullet.perception.train import make_optimizer, train_mde, train_step
 from cadence_bullet.world.build import generate_world
 
 
