@@ -343,6 +343,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from cadence_bullet.analysis.report import nav_report
 
+    if args.results is not None:
+        from cadence_bullet.analysis.results import results_report
+
+        tables = results_report(args.results, args.out)
+        print(tables["md"], end="")
+        print(f"report.md, report.json and the figures in {args.out}, from {args.results} alone")
+        return 0
     report = nav_report(args.runs, args.out, _fallback_preset(args))
     for name, r in report["runs"].items():
         t = r["test"]
@@ -650,7 +657,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
     _add_run_preset_args(rp)
-    rp.add_argument("--runs", type=Path, nargs="+", required=True, help="run folders (train_dqn.py --out)")
+    source = rp.add_mutually_exclusive_group(required=True)
+    source.add_argument("--runs", type=Path, nargs="+", help="run folders (train_dqn.py --out)")
+    source.add_argument("--results", type=Path,
+                        help="a results folder (a report's results/, or a committed results/NAME): the tables, "
+                             "the claims and the summary figures from its JSON alone")
     rp.add_argument("--out", type=Path, required=True)
     rp.set_defaults(func=cmd_report)
 

@@ -128,6 +128,13 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     assert "Energy profile: jetson-orin-nano (file sha256 " in page and "<td>256</td><td>17740</td>" in page
     for figure in ("depth_r2_curves.png", "depth_examples.png", "success_energy.png", "path_union.png"):
         assert f'alt="{figure}"' in page
+    # the study's results folder gives the same headline, path union and claims from its JSON alone
+    from cadence_bullet.analysis.results import results_tables
+
+    tables = json.loads(json.dumps(results_tables("runs/experiment-tiny/report/results")))  # as report.json has it
+    assert tables["headline"] == table and tables["path_union"] == report["path_union"]
+    assert tables["claims"] == record["claims"]
+    assert sum(p.stat().st_size for p in Path("runs/experiment-tiny/report/results").rglob("*.json")) < 100_000
     latest = json.loads(Path("caches/tiny-7/manifest.json").read_text())["latest_predictions"]
     assert latest == record["models"]["slim-I"]["predictions"]  # the default network stays the latest
 

@@ -22,7 +22,9 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
   (:func:`path_union_saturation`);
 - ``report.json`` and ``report.md``: the numbers behind them, and the paper's headline table
   (:func:`headline`): per policy the mean and spread over its seeds, each adaptive configuration
-  against the largest static pipeline in percent beside the paper's five numbers.
+  against the largest static pipeline in percent beside the paper's five numbers;
+- ``results/``: the runs' summaries as small JSON (:mod:`cadence_bullet.analysis.results`), what
+  the tables can be rebuilt from without the run folders.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cadence_bullet.analysis.results import write_results
 from cadence_bullet.analysis.stats import random_union, welch_interval
 from cadence_bullet.config import Preset
 from cadence_bullet.errors import DatasetError
@@ -73,8 +76,10 @@ def _load_run(run: Path) -> dict:
     except FileNotFoundError as e:
         raise DatasetError(f"{e.filename}: missing (train the policy to the end first)") from None
     val = json.loads((run / "validation.json").read_text()) if (run / "validation.json").is_file() else []
+    timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
     out = {"name": run.name, "mode": config["mode"], "static_rho": config["static_rho"], "config": config,
-           "network": _network(config), "validation": val, "summary": test["summary"], "paths": test["paths"]}
+           "network": _network(config), "validation": val, "summary": test["summary"], "paths": test["paths"],
+           "timing": timing}
     return {**out, "label": _policy_name(_policy_key(out))}
 
 
@@ -185,24 +190,12 @@ def _finish(fig, ax, xlabel: str, ylabel: str, legend: bool = True) -> bytes:
     return png_bytes(fig)
 
 
-def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
+def summary_figures(runs: list[dict], base: dict) -> dict[str, bytes]:
+    """``success_energy.png`` and ``success_per_level.png``: what the test summaries alone draw
+    (a results folder holds no more), each policy pooled over its seeds, beside the baselines."""
     from cadence_bullet.plotting import plt, png_bytes
 
-    figs = {}
-    groups = _by_policy(runs)
-    fig, ax = plt.subplots(figsize=(6, 3.6))
-    for name, members in groups.items():  # the mean over seeds on the union of their steps, min-max band
-        curves = [([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]])
-                  for r in members if r["validation"]]
-        if curves:  # up to where the shortest run stopped (early stopping): no seed is extrapolated
-            steps = np.unique(np.concatenate([c[0] for c in curves]))
-            steps = steps[steps <= min(c[0][-1] for c in curves)]
-            ys = np.array([np.interp(steps, *c) for c in curves])
-            (line,) = ax.plot(steps, ys.mean(0), marker=".", label=f"{name} ({len(curves)} seeds)")
-            if len(curves) > 1:
-                ax.fill_between(steps, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.2)
-    figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
-
+    figs, groups = {}, _by_policy(runs)
     fig, ax = plt.subplots(figsize=(8.5, 3.8))
     adaptive_colours, adaptive_seen = ("tab:orange", "tab:red", "tab:brown"), []
     for name, members in groups.items():  # mean over seeds, error bars one standard deviation
@@ -248,6 +241,29 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
     figs["success_per_level.png"] = png_bytes(fig)
+
+    return figs
+
+
+def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
+    from cadence_bullet.plotting import plt, png_bytes
+
+    figs = {}
+    groups = _by_policy(runs)
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for name, members in groups.items():  # the mean over seeds on the union of their steps, min-max band
+        curves = [([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]])
+                  for r in members if r["validation"]]
+        if curves:  # up to where the shortest run stopped (early stopping): no seed is extrapolated
+            steps = np.unique(np.concatenate([c[0] for c in curves]))
+            steps = steps[steps <= min(c[0][-1] for c in curves)]
+            ys = np.array([np.interp(steps, *c) for c in curves])
+            (line,) = ax.plot(steps, ys.mean(0), marker=".", label=f"{name} ({len(curves)} seeds)")
+            if len(curves) > 1:
+                ax.fill_between(steps, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.2)
+    figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
+
+    figs.update(summary_figures(runs, base))
 
     adaptive = [r for r in runs if r["mode"] == "adaptive"]
     if adaptive:
@@ -486,7 +502,8 @@ def _path_union_figure(union: dict) -> bytes:
     return png_bytes(fig)
 
 
-def _headline_md(table: dict) -> str:
+def headline_md(table: dict) -> str:
+    """The headline table (:func:`headline`) as markdown, against the largest static pipeline and the paper."""
     def cell(v: dict, scale: float = 1.0, digits: int = 1) -> str:
         return f"{v['mean'] * scale:.{digits}f} +- {v['sd'] * scale:.{digits}f}"
 
@@ -567,5 +584,6 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     for name, data in figures.items():
         atomic_write_bytes(out / name, data)
     atomic_write_json(out / "report.json", report)
-    atomic_write_bytes(out / "report.md", (_table(runs, base) + "\n" + _headline_md(report["headline"])).encode())
+    atomic_write_bytes(out / "report.md", (_table(runs, base) + "\n" + headline_md(report["headline"])).encode())
+    write_results(out / "results", runs, base, profile=cfg.energy.profile)
     return report

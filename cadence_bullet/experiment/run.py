@@ -174,6 +174,7 @@ def _setup(plan: Plan) -> str:
 def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     from cadence_bullet.analysis.claims import paper_claims, study_page
     from cadence_bullet.analysis.report import nav_report
+    from cadence_bullet.analysis.results import write_depth
     from cadence_bullet.perception.model_folder import model_spec
 
     cfg, seconds = plan.cfg, {}
@@ -229,6 +230,7 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     depth = {m.name: {**json.loads((m.folder / "metrics.json").read_text()), "alpha": m.mde.alpha,
                       "priced_size": {f"{r:g}": model_spec(m.folder).priced_size(r) for r in m.mde.rhos}}
              for m in plan.models}
+    write_depth(plan.out / "report" / "results", depth)
     claims = paper_claims(report["headline"], report["path_union"], depth, cfg.energy.profile)
     record["claims"] = claims
     if plan.models:

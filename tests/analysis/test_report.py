@@ -4,7 +4,7 @@ static pipeline) and the width map."""
 import numpy as np
 import pytest
 
-from cadence_bullet.analysis.report import PAPER_HEADLINE, _headline_md, headline, perceived_width_grid
+from cadence_bullet.analysis.report import PAPER_HEADLINE, headline, headline_md, perceived_width_grid
 
 
 def _run(mode: str, seed: int, success: float, acquisitions: float, latency_ms: float, energy_mj: float,
@@ -36,14 +36,14 @@ def test_headline_pools_seeds_and_compares_with_the_largest_static_width():
     assert change["success"] == pytest.approx(100 * (0.42 - 0.35) / 0.35)
     assert change["success_points"] == pytest.approx(7.0)
     assert table["ground-truth depth"]["latency"]["mean"] == 0.0 and "vs_largest_static" not in static
-    md = _headline_md(table)
+    md = headline_md(table)
     assert "| adaptive 1/0.5/0 | -16.0 % |" in md and f"{PAPER_HEADLINE['energy']:+.1f} %" in md
 
 
 def test_without_a_static_policy_there_is_nothing_to_compare_with():
     table = headline([_run("adaptive", 0, 0.45, 40, 200, 2_000)])
     assert "vs_largest_static" not in table["adaptive 1/0.5/0"]
-    assert "against the largest static" not in _headline_md(table)
+    assert "against the largest static" not in headline_md(table)
 
 
 def test_the_width_map_is_a_mean_per_cell_where_each_map_was_perceived():
