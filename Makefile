@@ -26,7 +26,7 @@ MDE_TRAINED_WORDS := trained, evaluated, the paper's static-vs-slimmable experim
 NAV_STEPS ?=
 TIMESTEPS := $(if $(NAV_STEPS),--timesteps $(NAV_STEPS),)
 
-.PHONY: demo test lint bench clean install lock
+.PHONY: demo test lint bench clean install lock chromium
 
 $(STAMP): setup.cfg pyproject.toml constraints.txt cadence_bullet/experiment/shims/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -108,6 +108,10 @@ lock:
 	} > .constraints.txt.tmp
 	mv .constraints.txt.tmp constraints.txt
 	rm -rf $(LOCK_VENV)
+
+# headless Chromium for scripts/screenshot_page.py (Debian's package; needs root)
+chromium:
+	command -v chromium >/dev/null || apt-get install -y chromium
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache *.egg-info

@@ -128,6 +128,11 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     assert "Energy profile: jetson-orin-nano (file sha256 " in page and "<td>256</td><td>17740</td>" in page
     for figure in ("depth_r2_curves.png", "depth_examples.png", "success_energy.png", "path_union.png"):
         assert f'alt="{figure}"' in page
+    images, links = _page_assets(page)  # one file: every image inline and whole, every link there
+    assert all(data[:4] in (b"\x89PNG", b"GIF8") for data in images.values()) and not links
+    flights = [name for name in images if name.startswith("flight-")]
+    assert flights and all(name.endswith(("-success.gif", "-failure.gif")) for name in flights)
+    assert {f"flight-{plan.run_dir(p, 0).name}-success.gif" for p in plan.policies} & set(flights)
     # the study's results folder gives the same headline, path union and claims from its JSON alone
     from cadence_bullet.analysis.results import results_tables
 
@@ -144,6 +149,28 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     assert [t["result"]["success_rate"] for t in again["trials"]] == [t["result"]["success_rate"]
                                                                        for t in record["trials"]]
     assert json.loads(Path("runs/experiment-tiny/report/report.json").read_text())["headline"] == table
+
+
+def _page_assets(page: str) -> tuple[dict[str, bytes], list[str]]:
+    """The images of an HTML page by alt text, decoded from their data: URIs (an image that is not
+    inline fails), and the links it holds that are not in-page anchors."""
+    import base64
+    from html.parser import HTMLParser
+
+    images, links = {}, []
+
+    class Assets(HTMLParser):
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            if tag == "img":
+                kind, _, data = a["src"].partition(";base64,")
+                assert kind in ("data:image/png", "data:image/gif"), a["src"][:60]
+                images[a["alt"]] = base64.b64decode(data, validate=True)
+            elif tag in ("a", "link", "script") and not (a.get("href") or "#").startswith("#"):
+                links.append(a.get("href") or a.get("src"))
+
+    Assets().feed(page)
+    return images, links
 
 
 def test_ray_that_cannot_start_is_one_line_that_says_how_to_run_locally(monkeypatch):

@@ -158,10 +158,11 @@ def _md_to_html(text: str) -> str:
 
 
 def study_page(report_dir: str | Path, title: str, setup: str, claims: list[dict], depth: dict[str, dict],
-               sections: list[tuple[str, str]] = ()) -> None:
+               sections: list[tuple[str, str]] = (), flights: list[dict] = ()) -> None:
     """Write ``claims.md`` and ``index.html`` (the set-up, the claims, the depth networks, the
-    navigation report's tables, ``sections`` (title, markdown), every PNG of ``report_dir``
-    inline) into ``report_dir``."""
+    navigation report's tables, ``sections`` (title, markdown), every PNG of ``report_dir`` and the
+    ``flights`` (``analysis.replay.report_flights``' records, their GIFs in ``report_dir``) inline:
+    one file, no external asset) into ``report_dir``."""
     report_dir = Path(report_dir)
     atomic_write_bytes(report_dir / "claims.md", claims_md(claims).encode())
     nav = (report_dir / "report.md").read_text() if (report_dir / "report.md").is_file() else ""
@@ -171,8 +172,16 @@ def study_page(report_dir: str | Path, title: str, setup: str, claims: list[dict
     figures = "".join(
         f'<figure><img alt="{p.name}" src="data:image/png;base64,{base64.b64encode(p.read_bytes()).decode()}">'
         f"<figcaption>{p.name}</figcaption></figure>" for p in sorted(report_dir.glob("*.png")))
+    watched = "".join(
+        f'<figure><img alt="{html.escape(f["file"])}" src="data:image/gif;base64,'
+        f'{base64.b64encode((report_dir / f["file"]).read_bytes()).decode()}"><figcaption>{html.escape(f["run"])}: '
+        f'test path {f["path"]}, {"reached" if f["outcome"] == "success" else "not reached"} in {f["steps"]} steps, '
+        f'{f["energy_mJ"]:,.0f} mJ of depth</figcaption></figure>' for f in flights)
     page = ("<!doctype html><html><head><meta charset='utf-8'><title>" + html.escape(title) + "</title><style>"
             "body{font-family:sans-serif;max-width:1100px;margin:auto}table{border-collapse:collapse;margin:1em 0}"
             "td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}img{max-width:100%}</style></head><body>"
-            + _md_to_html(body) + "<h2>Figures</h2>" + figures + "</body></html>")
+            + _md_to_html(body) + "<h2>Figures</h2>" + figures
+            + ("<h2>Flights</h2><p>A successful and a failed test flight of each policy (its first seed): the "
+               "camera, the depth it perceived at the width it chose, the map with its track.</p>" + watched
+               if flights else "") + "</body></html>")
     atomic_write_bytes(report_dir / "index.html", page.encode())

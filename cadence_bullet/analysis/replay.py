@@ -142,7 +142,7 @@ def encode(images: list[np.ndarray], suffix: str, fps: float = 4.0) -> bytes:
 
 
 def replay(run_dir: str | Path, out: str | Path, split: str = "test", path: int = 0, backend: str = "cache",
-           fps: float = 4.0) -> dict:
+           fps: float = 4.0, dpi: int = 72) -> dict:
     """Write the flight of path ``path`` to ``out`` (.gif or .mp4); returns what it shows.
 
     Raises:
@@ -156,6 +156,39 @@ def replay(run_dir: str | Path, out: str | Path, split: str = "test", path: int 
     if out.exists():
         raise ConfigError(f"{out} exists: give a new --out (a replay never overwrites a file)")
     steps, episode = fly(run_dir, split, path, backend)
-    atomic_write_bytes(out, encode(frames(steps, episode), out.suffix, fps))
+    atomic_write_bytes(out, encode(frames(steps, episode, dpi=dpi), out.suffix, fps))
     return {"out": str(out), "frames": len(steps), "steps": episode["steps"], "success": episode["success"],
             "energy_mJ": steps[-1]["energy_mJ"] if steps else 0.0, "widths": [s["rho"] for s in steps]}
+
+
+def flights_to_show(test_paths: list[dict]) -> dict[str, int]:
+    """From a run's test records (``test.json``'s ``paths``, one world's or the first world's):
+    the path of a successful flight and of a failed one to watch, each the one of fewest steps
+    among those of more than 3 (a flight, not a hop; a short file); absent where there is none."""
+    world = test_paths[0].get("world") if test_paths else None
+    chosen = {}
+    for outcome, wanted in (("success", True), ("failure", False)):
+        pool = [p for p in test_paths if p.get("world") == world and p["success"] == wanted]
+        longer = [p for p in pool if p["steps"] > 3] or pool
+        if longer:
+            chosen[outcome] = int(min(longer, key=lambda p: (p["steps"], p["path"]))["path"])
+    return chosen
+
+
+def report_flights(run_dirs: list[str | Path], out: str | Path, dpi: int = 48) -> list[dict]:
+    """A successful and a failed test flight of each run (:func:`flights_to_show`) as GIFs in
+    ``out`` (``flight-RUN-success.gif``, ``flight-RUN-failure.gif``; one already there is kept:
+    a resumed report renders only what is missing); per flight its run, outcome, path, file."""
+    import json
+
+    out, shown = Path(out), []
+    for run in map(Path, run_dirs):
+        test = json.loads((run / "test.json").read_text())
+        for outcome, path in flights_to_show(test["paths"]).items():
+            file = out / f"flight-{run.name}-{outcome}.gif"
+            if not file.is_file():
+                replay(run, file, "test", path, dpi=dpi)
+            record = next(p for p in test["paths"] if p["path"] == path)
+            shown.append({"run": run.name, "outcome": outcome, "path": path, "steps": record["steps"],
+                          "energy_mJ": record["energy_mJ"], "file": file.name})
+    return shown

@@ -173,6 +173,7 @@ def _setup(plan: Plan) -> str:
 
 def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     from cadence_bullet.analysis.claims import paper_claims, study_page
+    from cadence_bullet.analysis.replay import report_flights
     from cadence_bullet.analysis.report import nav_report
     from cadence_bullet.analysis.results import write_depth
     from cadence_bullet.perception.model_folder import model_spec
@@ -235,8 +236,10 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     record["claims"] = claims
     if plan.models:
         _depth_figures(plan, depth)
+    first_seed = [s["run_dir"] for s in specs if s["seed"] == plan.seeds[0]]
+    flights = report_flights(first_seed, plan.out / "report")
     study_page(plan.out / "report", f"CADENCE on cadence-bullet: the {cfg.name} preset", _setup(plan), claims, depth,
-               _energy_tables(cfg))
+               _energy_tables(cfg), flights)
     seconds["report"] = round(time.perf_counter() - started, 1)
     atomic_write_json(plan.out / "experiment.json", record)
     return record
