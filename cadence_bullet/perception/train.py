@@ -250,12 +250,66 @@ def world_splits(datasets: str | Path | list[str | Path] | tuple[str | Path, ...
 
 
 @owns_output("model")
+def _refuse_other_settings(out: Path, config: dict) -> None:
+    """A model folder resumes only with the settings it was trained with (what an older config.json
+    leaves out means what it did then: the paper's network, no val subset, no widest-only epochs,
+    the widest width's loss weight 1)."""
+    path = out / "config.json"
+    if not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
+    old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, "full_width_loss_weight": 1.0,
+                 **old.get("train", {})}
+    if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
+        raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
+
+
+def _finished_copy(out: Path, cfg: MDEConfig) -> dict | None:
+    """train_mde's result for a finished model copied without its resume state (a committed model:
+    best weights and a whole history, no last.pt): nothing to train; else None."""
+    history_path = out / "history.json"
+    if (out / "last.pt").is_file() or not (out / "best.safetensors").is_file() or not history_path.is_file():
+        return None
+    history = json.loads(history_path.read_text())
+    if len(history) < cfg.epochs:
+        return None
+    best = min(history, key=lambda h: np.mean([v[_selection_metric(cfg.loss)] for v in h["val"].values()]))
+    return {"best_epoch": best["epoch"], "epochs": len(history), "val": best["val"]}
+
+
+def _train_epoch(net: SlimmableDepthNet, opt: torch.optim.Optimizer, batches, cfg: MDEConfig, gen: torch.Generator,
+                 layout: torch.memory_format, widest_only: bool) -> dict[str, float]:
+    """One pass over ``batches``; the mean training loss per width (``"1"``, ``"0.5"``, ...)."""
+    sums = {r: 0.0 for r in net.rhos}
+    counts = {r: 0 for r in net.rhos}
+    for batch in batches:
+        rgb, depth = augment(batch["rgb"], batch["depth"], gen) if cfg.augment else (batch["rgb"], batch["depth"])
+        rgb = rgb.contiguous(memory_format=layout)
+        widths = (net.rhos[0],) if widest_only else step_widths(net.rhos, cfg.width_sampling, gen)
+        for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight,
+                               full_width_weight=cfg.full_width_loss_weight).items():
+            sums[r] += v
+            counts[r] += 1
+    return {f"{r:g}": s / max(counts[r], 1) for r, s in sums.items()}
+
+
+def _log_epoch(writer, epoch: int, train_loss: dict[str, float], val: dict[str, dict[str, float]]) -> None:
+    """The epoch's losses and validation R2 and RMSE per width, to TensorBoard."""
+    for r, v in train_loss.items():
+        writer.add_scalar(f"train/loss_rho{r}", v, epoch)
+    for r, v in val.items():
+        writer.add_scalar(f"val/r2_rho{r}", v["r2"], epoch)
+        writer.add_scalar(f"val/rmse_rho{r}", v["rmse"], epoch)
+    writer.flush()
+
+
 def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEConfig, seed: int = 0,
               progress: bool = True, log=print) -> dict:
     """Train (or resume training) into ``out`` on one data set or on several (their train splits
     joined, validation on their val splits joined; the first is the model's own, whose test split
     ``cadence mde eval`` scores by default); returns the best validation metrics and epochs run."""
-    from safetensors.torch import save_file
+    from safetensors.torch import save
     from torch.utils.tensorboard import SummaryWriter
     from tqdm import tqdm
 
@@ -278,25 +332,13 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
               "dataset": {"dir": str(folders[0].resolve()), "n_train": len(train_ds), "n_val": len(val_ds),
                           **({"dirs": [str(d.resolve()) for d in folders]} if len(folders) > 1 else {})}}
     out.mkdir(parents=True, exist_ok=True)
-    cfg_path = out / "config.json"
-    if cfg_path.is_file():
-        old = json.loads(cfg_path.read_text())
-        old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
-        # nor the val subset, nor the widest-only epochs, nor the widest width's loss weight
-        old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, "full_width_loss_weight": 1.0,
-                     **old.get("train", {})}
-        if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
-            raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
-    atomic_write_json(cfg_path, config)
+    _refuse_other_settings(out, config)
+    atomic_write_json(out / "config.json", config)
 
     last = out / "last.pt"
-    history_path = out / "history.json"
-    if not last.is_file() and (out / "best.safetensors").is_file() and history_path.is_file():
-        # a finished model copied without its resume state (a committed model): nothing to train
-        history = json.loads(history_path.read_text())
-        if len(history) >= cfg.epochs:
-            best = min(history, key=lambda h: np.mean([v[_selection_metric(cfg.loss)] for v in h["val"].values()]))
-            return {"best_epoch": best["epoch"], "epochs": len(history), "val": best["val"]}
+    finished = _finished_copy(out, cfg)
+    if finished is not None:
+        return finished
     torch.manual_seed(seed)
     net = SlimmableDepthNet.from_config(cfg)
     opt = make_optimizer(net, cfg)
@@ -321,39 +363,21 @@ def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEC
         epoch_seed = seeds.derive(seed, "epoch shuffle", epoch)
         gen.manual_seed(epoch_seed)
         loader = _batches(train_ds, cfg.batch_size, True, epoch_seed, cfg.max_train_images)
-        sums = {r: 0.0 for r in net.rhos}
-        counts = {r: 0 for r in net.rhos}
-        for batch in tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress,
-                          leave=False):
-            rgb, depth = augment(batch["rgb"], batch["depth"], gen) if cfg.augment else (batch["rgb"], batch["depth"])
-            rgb = rgb.contiguous(memory_format=layout)
-            widths = (net.rhos[0],) if epoch < widest_only_epochs else step_widths(net.rhos, cfg.width_sampling, gen)
-            for r, v in train_step(net, opt, rgb, depth, cfg.distill, cfg.loss, widths, cfg.grad_weight,
-                                   full_width_weight=cfg.full_width_loss_weight).items():
-                sums[r] += v
-                counts[r] += 1
+        batches = tqdm(loader, desc=f"epoch {epoch + 1}/{cfg.epochs}", unit="batch", disable=not progress, leave=False)
+        train_loss = _train_epoch(net, opt, batches, cfg, gen, layout, widest_only=epoch < widest_only_epochs)
         sched.step()
         if calibration:
             calibrate_batch_norm(net, calibration, net.rhos)
         val = evaluate(net, val_set)
         val_loss = float(np.mean([v[_selection_metric(cfg.loss)] for v in val.values()]))
-        train_loss = {f"{r:g}": s / max(counts[r], 1) for r, s in sums.items()}
-        for r, v in train_loss.items():
-            writer.add_scalar(f"train/loss_rho{r}", v, epoch)
-        for r, v in val.items():
-            writer.add_scalar(f"val/r2_rho{r}", v["r2"], epoch)
-            writer.add_scalar(f"val/rmse_rho{r}", v["rmse"], epoch)
-        writer.flush()
+        _log_epoch(writer, epoch, train_loss, val)
         state["history"].append({"epoch": epoch + 1, "train_loss": train_loss, "val": val, "lr": sched.get_last_lr()[0],
                                  "seconds": time.perf_counter() - started})
         improved = val_loss < state["best_loss"]
         if improved:
             state.update(best_loss=val_loss, best_epoch=epoch + 1, bad_epochs=0)
-            buf = out / "best.safetensors"
-            tmp = Path(str(buf) + ".tmp")
-            save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp))
-            tmp.chmod(0o644)
-            tmp.replace(buf)
+            # written whole or not at all, under the temp name the output folder knows to clear
+            atomic_write_bytes(out / "best.safetensors", save({k: v.contiguous() for k, v in net.state_dict().items()}))
         else:
             state["bad_epochs"] += 1
         state["epoch"] = epoch + 1
