@@ -517,10 +517,8 @@ def _finish_help(parser: argparse.ArgumentParser, prefix: str = "") -> None:
                 _finish_help(sub, f"{key} ")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cadence", description=__doc__.split("\n")[0])
-    sub = parser.add_subparsers(dest="stage", required=True)
-
+def _world_parser(sub) -> None:
+    """The ``cadence world`` parser and its flags."""
     world = sub.add_parser("world", help="generate or validate a procedural neighbourhood")
     wsub = world.add_subparsers(dest="action", required=True)
     gen = wsub.add_parser("generate", help="build a world folder from a preset and a seed")
@@ -533,6 +531,9 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("world", type=Path)
     val.set_defaults(func=cmd_world_validate)
 
+
+def _collect_parser(sub) -> None:
+    """The ``cadence collect`` parser and its flags."""
     col = sub.add_parser("collect", help="render an RGB-D data set from a world")
     _add_config_args(col)
     col.add_argument("--world", type=Path, required=True, help="world folder")
@@ -543,6 +544,9 @@ def build_parser() -> argparse.ArgumentParser:
     col.add_argument("--quiet", action="store_true", help="no progress bar")
     col.set_defaults(func=cmd_collect, stage_key="collect")
 
+
+def _cache_parser(sub) -> None:
+    """The ``cadence cache`` parser and its flags."""
     cache = sub.add_parser("cache", help="render the observation cache of a world")
     _add_config_args(cache)
     cache.add_argument("--world", type=Path, required=True, help="world folder")
@@ -551,6 +555,9 @@ def build_parser() -> argparse.ArgumentParser:
     cache.add_argument("--quiet", action="store_true", help="no progress bar")
     cache.set_defaults(func=cmd_cache, stage_key="cache")
 
+
+def _paths_parser(sub) -> None:
+    """The ``cadence paths`` parser and its flags."""
     paths = sub.add_parser("paths", help="sample A* episode sets by difficulty level")
     _add_config_args(paths)
     paths.add_argument("--world", type=Path, required=True, help="world folder")
@@ -561,6 +568,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "training quadrants and the hold-out quadrant")
     paths.set_defaults(func=cmd_paths)
 
+
+def _mde_parser(sub) -> None:
+    """The ``cadence mde`` parser and its flags."""
     mde = sub.add_parser("mde", help="the slimmable depth network")
     msub = mde.add_subparsers(dest="action", required=True)
     bench = msub.add_parser("bench", help="measure latency (and power where readable); write an energy profile")
@@ -614,6 +624,9 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--threads", type=_count, default=2)
     ex.set_defaults(func=cmd_mde_experiments, stage_key="mde experiments")
 
+
+def _train_parser(sub) -> None:
+    """The ``cadence train`` parser and its flags."""
     tr = sub.add_parser("train", help="train a navigation(-and-adaptation) policy with double DQN")
     _add_config_args(tr)
     tr.add_argument("--world", type=Path, nargs="+", default=None,
@@ -637,6 +650,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=cmd_train, stage_key="train")
 
+
+def _experiment_parser(sub) -> None:
+    """The ``cadence experiment`` parser and its flags."""
     xp = sub.add_parser("experiment", help="the paper's whole study: data, depth networks, every policy and seed "
                                            "(Ray Tune trials), the report; continues where it stopped")
     _add_config_args(xp)
@@ -655,6 +671,9 @@ def build_parser() -> argparse.ArgumentParser:
     xp.add_argument("--quiet", action="store_true")
     xp.set_defaults(func=cmd_experiment, stage_key="experiment")
 
+
+def _report_parser(sub) -> None:
+    """The ``cadence report`` parser and its flags."""
     rp = sub.add_parser("report", help="the navigation figures and table from finished training runs")
     _add_run_preset_args(rp)
     source = rp.add_mutually_exclusive_group(required=True)
@@ -665,6 +684,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", type=Path, required=True)
     rp.set_defaults(func=cmd_report)
 
+
+def _evaluate_parser(sub) -> None:
+    """The ``cadence evaluate`` parser and its flags."""
     ev2 = sub.add_parser("evaluate", help="evaluate a trained policy on every path of a split")
     _add_run_preset_args(ev2)
     ev2.add_argument("--run", type=Path, required=True)
@@ -699,6 +721,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "RUN/width_context_SPLIT.json")
     ev2.set_defaults(func=cmd_evaluate)
 
+
+def _replay_parser(sub) -> None:
+    """The ``cadence replay`` parser and its flags."""
     rpl = sub.add_parser("replay", help="one flight of a trained policy as a GIF or MP4: camera, perceived depth, map")
     rpl.add_argument("--run", type=Path, required=True)
     rpl.add_argument("--split", choices=SPLITS[1:], default="test")
@@ -708,6 +733,9 @@ def build_parser() -> argparse.ArgumentParser:
     rpl.add_argument("--out", type=Path, required=True, help="a new .gif or .mp4 file")
     rpl.set_defaults(func=cmd_replay)
 
+
+def _baselines_parser(sub) -> None:
+    """The ``cadence baselines`` parser and its flags."""
     bl = sub.add_parser("baselines", help="random, greedy, A*, the seen-map expert and the planner on the "
                                           "perceived map, on every path of a split",
                         epilog="example: cadence baselines --preset quick --world worlds/quick-7 --split test "
@@ -728,6 +756,22 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated, of random, greedy, astar, seen_map, map_plan, map_route")
     bl.add_argument("--out", type=Path, required=True, help="a new JSON file")
     bl.set_defaults(func=cmd_baselines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="cadence", description=__doc__.split("\n")[0])
+    sub = parser.add_subparsers(dest="stage", required=True)
+    _world_parser(sub)
+    _collect_parser(sub)
+    _cache_parser(sub)
+    _paths_parser(sub)
+    _mde_parser(sub)
+    _train_parser(sub)
+    _experiment_parser(sub)
+    _report_parser(sub)
+    _evaluate_parser(sub)
+    _replay_parser(sub)
+    _baselines_parser(sub)
     _finish_help(parser)
     return parser
 

@@ -17,6 +17,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 PAGES = ("README.md", "docs/results.md", "docs/configuration.md")
 QUICK_MODEL = "models/quick-7/mde-slim-I"
+NAVIGATOR = "results/quick-navigator"
+"""The navigator with memory's committed results (docs/configs/map-route.yaml, 3 seeds)."""
 
 
 def depth_network() -> str:
@@ -108,8 +110,44 @@ def configuration() -> str:
     return "\n".join(lines)
 
 
+def _source(folder: str, study: dict) -> str:
+    """Where a results block comes from: the folder, the commit and the command that wrote it."""
+    commit = (study.get("commit") or "?")[:7] + (" with uncommitted changes" if study.get("dirty") else "")
+    return (f"From `{folder}/` (written at commit {commit} by `{' '.join(study['command'])}`; `cadence report "
+            f"--results {folder} --out DIR` rebuilds it and its figures):")
+
+
+def navigator() -> str:
+    """The navigator with memory on rendered depth, seed by seed, from its committed results folder."""
+    from cadence_bullet.analysis.results import results_tables
+
+    tables = results_tables(REPO / NAVIGATOR)
+    return _source(NAVIGATOR, tables["study"]) + "\n\n" + tables["md"]
+
+
+def navigator_headline() -> str:
+    """The README's lines of it: the policy's success over its seeds, its minutes, the baselines on
+    the same paths."""
+    from cadence_bullet.analysis.results import load_results, results_tables
+
+    tables = results_tables(REPO / NAVIGATOR)
+    _, runs, _ = load_results(REPO / NAVIGATOR)
+    minutes = [r["minutes"]["total"] for r in runs if "total" in r["minutes"]]
+    spent = f"{min(minutes):g}-{max(minutes):g}" if minutes else ""
+    lines = ["| policy | seeds | test success (per seed) | minutes per policy |", "|---|---|---|---|"]
+    for name, v in tables["headline"].items():
+        s = v["success"]
+        per = " / ".join(f"{100 * x:.1f}" for x in s["values"])
+        lines.append(f"| the navigator with memory ({name}) | {s['seeds']} | **{100 * s['mean']:.1f} +- "
+                     f"{100 * s['sd']:.1f} %** ({per}) | {spent} |")
+    for name, b in tables["baselines"].items():
+        lines.append(f"| {name} | | {100 * b['success_rate']:.1f} % | |")
+    return f"From `{NAVIGATOR}/`:\n\n" + "\n".join(lines) + "\n"
+
+
 BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table,
-                                        "configuration": configuration}
+                                        "configuration": configuration, "navigator": navigator,
+                                        "navigator-headline": navigator_headline}
 
 
 def _pattern(name: str) -> re.Pattern:
