@@ -37,25 +37,52 @@ def tiny_world_fine(tmp_path_factory, tiny_cfg) -> Path:
     return out
 
 
+def _fingerprint(root: Path) -> dict[str, tuple[int, int]]:
+    return {p.relative_to(root).as_posix(): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
 @pytest.fixture(scope="session")
-def stages(tiny_world, tmp_path_factory):
-    """Small real artefacts of every stage: a tiny dataset, a 1-epoch model, a cache, two path sets."""
+def tiny_pipeline(tiny_world, tmp_path_factory):
+    """The tiny pipeline, built once per test worker and shared read-only: ``ds`` (48 RGB-D samples
+    of tiny-7 in shards of 16), ``model`` (the slimmable network after 1 epoch on it), ``cache``
+    (tiny-7's observation cache with that model's predictions), ``paths`` (its episode sets).
+
+    A test that changes one of them works on a copy (``shutil.copytree`` into its ``tmp_path``); the
+    fixture checks at the end of the session that no file of it was written."""
     from cadence_bullet.data.cache import build_cache
     from cadence_bullet.data.collect import collect_rgbd
     from cadence_bullet.data.paths import make_paths
+    from cadence_bullet.perception.predict import predict_into_cache
     from cadence_bullet.perception.train import train_mde
 
-    root = tmp_path_factory.mktemp("bad")
+    root = tmp_path_factory.mktemp("pipeline")
     cfg = get_preset("tiny")
-    collect_rgbd(tiny_world, root / "ds", apply_overrides(cfg, {"collect": {"n_samples": 24, "shard_size": 8}}),
-                 seed=3, progress=False)
+    collect_rgbd(tiny_world, root / "ds", apply_overrides(cfg, {"collect": {"n_samples": 48, "shard_size": 16}}),
+                 seed=1, progress=False)
     train_mde(root / "ds", root / "model", apply_overrides(cfg.mde, {"epochs": 1}), progress=False,
               log=lambda *a: None)
     build_cache(tiny_world, root / "cache", cfg, progress=False)
+    predict_into_cache(root / "cache", root / "model", progress=False)
     make_paths(tiny_world, root / "paths", cfg, seed=0)
-    generate_world(cfg.world, 17, "tiny", root / "tiny-17")
-    make_paths(root / "tiny-17", root / "paths-17", cfg, seed=0)
-    return {"root": root, "world": tiny_world}
+    built = _fingerprint(root)
+    yield {"root": root, "world": tiny_world, "cfg": cfg, **{k: root / k for k in ("ds", "model", "cache", "paths")}}
+    after = _fingerprint(root)
+    changed = sorted(k for k in built.keys() | after.keys() if built.get(k) != after.get(k))
+    assert not changed, f"a test wrote into the shared tiny pipeline: {changed[:5]}"
+
+
+@pytest.fixture(scope="session")
+def stages(tiny_pipeline, tmp_path_factory):
+    """Small real artefacts of every stage: the tiny pipeline's data set, model, cache and paths
+    (under ``root``) and a second world, tiny-17, with its own path sets (``root/paths-17``)."""
+    from cadence_bullet.data.paths import make_paths
+
+    root = tiny_pipeline["root"]
+    other = tmp_path_factory.mktemp("other-world")
+    generate_world(tiny_pipeline["cfg"].world, 17, "tiny", other / "tiny-17")
+    make_paths(other / "tiny-17", other / "paths-17", tiny_pipeline["cfg"], seed=0)
+    return {"root": root, "world": tiny_pipeline["world"], "other": other}
 
 
 @pytest.fixture(autouse=True)

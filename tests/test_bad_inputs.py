@@ -101,7 +101,7 @@ def _rho_divided_by_zero(s, tmp):
 
 def _paths_of_another_world(s, tmp):
     return ["train", "--preset", "tiny", "--world", s["world"], "--cache", s["root"] / "cache", "--paths",
-            s["root"] / "paths-17", "--mode", "ground_truth", "--out", tmp / "run", "--quiet"], \
+            s["other"] / "paths-17", "--mode", "ground_truth", "--out", tmp / "run", "--quiet"], \
         "planned on another world (preset tiny, seed 17)"
 
 

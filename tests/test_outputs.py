@@ -90,7 +90,7 @@ def test_force_replaces_only_a_world_folder(stages, tmp_path, capsys):
     """--force on a world that is not of these inputs replaces it; on a folder that is not a world
     (no world.json) it is refused like any other."""
     world = tmp_path / "w"
-    shutil.copytree(stages["root"] / "tiny-17", world)
+    shutil.copytree(stages["other"] / "tiny-17", world)
     assert main(["world", "generate", "--preset", "tiny", "--seed", "7", "--out", str(world), "--force"]) == 0
     assert '"seed": 7' in (world / "world.json").read_text()
     rc, lines, _ = _refused(["world", "generate", "--preset", "tiny", "--seed", "7", "--out",

@@ -20,11 +20,9 @@ from cadence_bullet.world.build import generate_world
 
 
 @pytest.fixture(scope="module")
-def tiny_ds(tiny_world, tmp_path_factory):
-    out = tmp_path_factory.mktemp("mde") / "ds"
-    cfg = apply_overrides(get_preset("tiny"), {"collect": {"n_samples": 48, "shard_size": 16}})
-    collect_rgbd(tiny_world, out, cfg, seed=1, progress=False)
-    return out
+def tiny_ds(tiny_pipeline):
+    """The shared tiny pipeline's data set (48 samples of tiny-7, shards of 16), read-only."""
+    return tiny_pipeline["ds"]
 
 
 def test_metrics_definitions():
