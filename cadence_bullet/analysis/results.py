@@ -142,16 +142,16 @@ def results_tables(folder: str | Path) -> dict:
     study, runs, depth = load_results(folder)
     table, union = headline(runs), path_union_saturation(runs)
     claims = paper_claims(table, union, depth, study.get("energy_profile") or "")
-    lines = ["| run | policy | seed | test success | per level | depth energy per path (mJ) | minutes |",
-             "|---|---|---|---|---|---|---|"]
-    for r in runs:
+    lines = ["| run | policy | seed | test success | per world | per level | depth energy per path (mJ) | minutes |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in runs + [{"name": "", "policy": name, "seed": "", "summary": s, "minutes": {}}
+                     for name, s in study["baselines"].items()]:
         s = r["summary"]
+        worlds = ", ".join(f"{w} {100 * v:.1f}" for w, v in sorted(s.get("success_per_world", {}).items()))
         by_level = sorted(s["success_per_level"].items(), key=lambda kv: int(kv[0]))
         levels = " / ".join(f"{100 * v:.0f}" for _, v in by_level)
-        lines.append(f"| {r['name']} | {r['policy']} | {r['seed']} | {100 * s['success_rate']:.1f} % | {levels} | "
-                     f"{s['mean_energy_mJ']:.0f} | {r['minutes'].get('total', '')} |")
-    for name, s in study["baselines"].items():
-        lines.append(f"| | {name} | | {100 * s['success_rate']:.1f} % | | | |")
+        lines.append(f"| {r['name']} | {r['policy']} | {r['seed']} | {100 * s['success_rate']:.1f} % | {worlds} | "
+                     f"{levels} | {s['mean_energy_mJ']:.0f} | {r['minutes'].get('total', '')} |")
     md = "\n".join(lines) + "\n\n" + headline_md(table)
     if any("vs_largest_static" in v for v in table.values()):
         md += "\n" + claims_md(claims)

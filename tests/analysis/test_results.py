@@ -43,7 +43,7 @@ def test_a_results_folder_gives_the_headline_its_run_folders_give(tmp_path):
     assert tables["path_union"] == path_union_saturation(runs)
     record = json.loads((tmp_path / "policies" / "adaptive-s1.json").read_text())
     assert record["minutes"] == {"pretrain": 1.0, "rl": 2.0, "test": 0.1, "total": 3.1}
-    assert "| adaptive-s1 | adaptive | 1 | 60.0 % |" in tables["md"]
+    assert "| adaptive-s1 | adaptive | 1 | 60.0 % |  | 60 | 9 | 3.1 |" in tables["md"]
 
 
 def test_a_partial_test_set_and_a_foreign_file_are_refused(tmp_path):
