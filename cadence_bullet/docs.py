@@ -15,10 +15,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = ("README.md", "docs/results.md", "docs/configuration.md")
+PAGES = ("README.md", "docs/results.md", "docs/configuration.md", "docs/benchmarks.md")
 QUICK_MODEL = "models/quick-7/mde-slim-I"
 NAVIGATOR = "results/quick-navigator"
 """The navigator with memory's committed results (docs/configs/map-route.yaml, 3 seeds)."""
+BENCH = "results/bench"
+"""The committed benchmark records (``python -m cadence_bullet.bench NAME --record results/bench``)."""
 
 
 def depth_network() -> str:
@@ -126,28 +128,79 @@ def navigator() -> str:
 
 
 def navigator_headline() -> str:
-    """The README's lines of it: the policy's success over its seeds, its minutes, the baselines on
-    the same paths."""
-    from cadence_bullet.analysis.results import load_results, results_tables
+    """The README's lines of it: test success over every world's hold-out paths and per world, mean
+    +- sd over the seeds, the minutes per policy, and the baselines on the same paths."""
+    import numpy as np
 
-    tables = results_tables(REPO / NAVIGATOR)
-    _, runs, _ = load_results(REPO / NAVIGATOR)
+    from cadence_bullet.analysis.results import load_results
+
+    study, runs, _ = load_results(REPO / NAVIGATOR)
+    worlds = sorted({w for r in runs for w in r["summary"].get("success_per_world", {})})
+    n_paths = runs[0]["summary"]["paths"]
+
+    def spread(values: list[float]) -> str:
+        return f"{100 * np.mean(values):.1f} +- {100 * np.std(values):.1f} %"
+
     minutes = [r["minutes"]["total"] for r in runs if "total" in r["minutes"]]
-    spent = f"{min(minutes):g}-{max(minutes):g}" if minutes else ""
-    lines = ["| policy | seeds | test success (per seed) | minutes per policy |", "|---|---|---|---|"]
-    for name, v in tables["headline"].items():
-        s = v["success"]
-        per = " / ".join(f"{100 * x:.1f}" for x in s["values"])
-        lines.append(f"| the navigator with memory ({name}) | {s['seeds']} | **{100 * s['mean']:.1f} +- "
-                     f"{100 * s['sd']:.1f} %** ({per}) | {spent} |")
-    for name, b in tables["baselines"].items():
-        lines.append(f"| {name} | | {100 * b['success_rate']:.1f} % | |")
+    lines = [f"| policy | seeds | test success, all {n_paths:,} paths | " + " | ".join(worlds) + " | minutes |",
+             "|---|---|---|" + "---|" * len(worlds) + "---|"]
+    lines.append(f"| the navigator with memory, rendered depth | {len(runs)} | "
+                 f"**{spread([r['summary']['success_rate'] for r in runs])}** | "
+                 + " | ".join(spread([r["summary"]["success_per_world"][w] for r in runs]) for w in worlds)
+                 + (f" | {min(minutes):g}-{max(minutes):g} |" if minutes else " | |"))
+    for name, b in study["baselines"].items():
+        lines.append(f"| {name} | | {100 * b['success_rate']:.1f} % | "
+                     + " | ".join(f"{100 * b.get('success_per_world', {}).get(w, float('nan')):.1f} %" for w in worlds)
+                     + " | |")
     return f"From `{NAVIGATOR}/`:\n\n" + "\n".join(lines) + "\n"
+
+
+def _number(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return str(v).lower()
+    if isinstance(v, int):
+        return f"{v:,}"
+    if isinstance(v, float):
+        return f"{v:,.1f}" if abs(v) >= 100 else f"{v:.3g}"
+    return f"`{v}`"
+
+
+def _flat(result: dict, prefix: str = "") -> list[tuple[str, object]]:
+    """(key, scalar) pairs of a benchmark result, nested objects as ``key[inner]``."""
+    pairs = []
+    for k in sorted(result):
+        v, name = result[k], f"{prefix}[{k}]" if prefix else k
+        pairs += _flat(v, name) if isinstance(v, dict) else [(name, v)]
+    return pairs
+
+
+def benchmarks() -> str:
+    """Every benchmark target against its committed record, then every number of every record."""
+    from cadence_bullet.bench.records import TARGETS, read_records
+
+    records = read_records(REPO / BENCH)
+    lines = [f"From `{BENCH}/` (`python -m cadence_bullet.bench NAME --record {BENCH}` rewrites one):", "",
+             "| benchmark | target | bound | measured | ratio | met |", "|---|---|---|---|---|---|"]
+    for t in TARGETS:
+        if t.bench not in records:
+            lines.append(f"| {t.bench} | {t.what} | {'>=' if t.at_least else '<='} {_number(t.bound)} {t.unit} | "
+                         "not recorded | | |")
+            continue
+        r = records[t.bench]["result"]
+        lines.append(f"| {t.bench} | {t.what} | {'>=' if t.at_least else '<='} {_number(t.bound)} {t.unit} | "
+                     f"{_number(t.value(r))} | {t.ratio(r):.2f}x | {'yes' if t.met(r) else '**no**'} |")
+    for name, rec in records.items():
+        commit = (rec.get("commit") or "?")[:7] + (" with uncommitted changes" if rec.get("dirty") else "")
+        lines += ["", f"#### {name}", "",
+                  f"`{' '.join(rec['command'])}`, commit {commit}, {rec['cpu']} ({rec['cores']} cores, torch "
+                  f"{rec['torch_cpu_capability']}), {rec['seconds']:,.0f} s:", "", "| key | value |", "|---|---|"]
+        lines += [f"| `{k}` | {_number(v)} |" for k, v in _flat(rec["result"])]
+    return "\n".join(lines) + "\n"
 
 
 BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table,
                                         "configuration": configuration, "navigator": navigator,
-                                        "navigator-headline": navigator_headline}
+                                        "navigator-headline": navigator_headline, "benchmarks": benchmarks}
 
 
 def _pattern(name: str) -> re.Pattern:

@@ -42,7 +42,7 @@ def _unbits(hexdigits: str, n: int) -> list[bool]:
     return [c == "1" for c in "".join(f"{int(d, 16):04b}" for d in hexdigits)][:n]
 
 
-def _commit() -> dict:
+def git_commit() -> dict:
     """The commit the working tree is at and whether it differs from it; nulls outside a git checkout."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
@@ -88,7 +88,7 @@ def write_results(out: str | Path, runs: list[dict], baselines: dict, command: l
         atomic_write_json(out / "policies" / f"{run['name']}.json", policy_record(run))
     preset = runs[0]["config"].get("preset", {})
     atomic_write_json(out / "study.json", {
-        "schema": SCHEMA, **_commit(), "command": list(sys.argv if command is None else command),
+        "schema": SCHEMA, **git_commit(), "command": list(sys.argv if command is None else command),
         "preset": preset.get("name"), "energy_profile": profile or preset.get("energy", {}).get("profile"),
         "runs": [r["name"] for r in runs], "baselines": baselines})
     return out

@@ -1,10 +1,12 @@
-"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke,cluster} [--json] (env: [--no-policy])"""
+"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke,cluster} [--json] [--record DIR]
+(env: [--no-policy])"""
 
 from __future__ import annotations
 
 import argparse
 import json
 import sys
+import time
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -23,6 +25,9 @@ def main(argv: list[str] | None = None) -> int:
         s = sub.add_parser(name, help=help_)
         s.add_argument("--json", action="store_true", help="print one JSON object")
         s.add_argument("--seed", type=int, default=7)
+        s.add_argument("--record", metavar="DIR",
+                       help="also write DIR/NAME.json: the result, the commit, the CPU (results/bench holds the "
+                            "committed ones docs/benchmarks.md is written from)")
         if name == "env":
             s.add_argument("--no-policy", action="store_true",
                            help="skip training one quick policy with the defaults (about 5 minutes)")
@@ -47,7 +52,17 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         extra = {"policy": not args.no_policy} if args.what == "env" else {}
+        if args.record:
+            from cadence_bullet.bench.records import record_path
+
+            record_path(args.record, args.what)  # a foreign file there: refused before the benchmark runs
+        started = time.perf_counter()
         result = run(seed=args.seed, log=(lambda *a: None) if args.json else print, **extra)
+        if args.record:
+            from cadence_bullet.bench.records import write_record
+
+            command = ["python", "-m", "cadence_bullet.bench", *(sys.argv[1:] if argv is None else argv)]
+            write_record(args.record, args.what, result, time.perf_counter() - started, command)
     except CadenceError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
