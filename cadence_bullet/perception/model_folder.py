@@ -10,46 +10,29 @@ weights), besides the training's own files.
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import sha256_file
-from cadence_bullet.perception.network import SlimmableDepthNet, priced_size
+from cadence_bullet.perception.network import NetworkSpec, SlimmableDepthNet
 
-NETWORK_BEFORE_SWITCHES = {"min_channels": 1, "activation": "selu", "image_skip": False, "encoder_residuals": 0,
-                           "signed_head": False, "deep_min_channels": 0}
-"""What a model folder's config.json from before the channel floor, the activation switch, the
-image skip, the encoder residuals, the signed head and the deep floor means by leaving them out: the
-paper's network."""
 
 @dataclass(frozen=True)
-class ModelSpec:
-    """What a model folder holds: the network's alpha, its widths (largest first), the depth range
-    (metres), the image size it was trained on (pixels), its channel floor, its activation, its
-    image skip, its encoder residual blocks per stage, its signed head and its deep floor."""
+class ModelSpec(NetworkSpec):
+    """What a model folder holds: its network's shape (the NetworkSpec fields) and the image size it
+    was trained on (pixels), which sets the price of each width."""
 
-    alpha: int
-    rhos: tuple[float, ...]
-    max_depth_m: float
-    height_px: int
-    width_px: int
-    min_channels: int = 1
-    activation: str = "selu"
-    image_skip: bool = False
-    encoder_residuals: int = 0
-    signed_head: bool = False
-    deep_min_channels: int = 0
+    height_px: int = 72
+    width_px: int = 128
 
     def network(self) -> SlimmableDepthNet:
         """A freshly initialised network of this shape (load weights into it)."""
-        return SlimmableDepthNet(self.alpha, self.rhos, self.max_depth_m, self.min_channels, self.activation,
-                                 self.image_skip, self.encoder_residuals, self.signed_head, self.deep_min_channels)
+        return SlimmableDepthNet.from_spec(NetworkSpec(**{f.name: getattr(self, f.name) for f in fields(NetworkSpec)}))
 
     def priced_size(self, rho: float) -> float:
         """The network size an energy profile prices width rho at (perception.network.priced_size)."""
-        return priced_size(self.alpha, rho, self.min_channels, self.height_px, self.width_px, self.image_skip,
-                           self.encoder_residuals, self.signed_head, self.deep_min_channels)
+        return self.priced_size_at(rho, self.height_px, self.width_px)
 
 
 def model_spec(folder: str | Path) -> ModelSpec:
@@ -58,11 +41,9 @@ def model_spec(folder: str | Path) -> ModelSpec:
     path = Path(folder) / "config.json"
     try:
         c = json.loads(path.read_text())
-        net, image = {**NETWORK_BEFORE_SWITCHES, **c["network"]}, c["image"]
-        return ModelSpec(int(net["alpha"]), tuple(float(r) for r in net["rhos"]), float(net["max_depth"]),
-                         int(image["height_px"]), int(image["width_px"]), int(net["min_channels"]),
-                         str(net["activation"]), bool(net["image_skip"]), int(net["encoder_residuals"]),
-                         bool(net["signed_head"]), int(net["deep_min_channels"]))
+        net = NetworkSpec.from_json(c["network"])
+        return ModelSpec(**net.to_json(), height_px=int(c["image"]["height_px"]),
+                         width_px=int(c["image"]["width_px"]))
     except FileNotFoundError:
         raise DatasetError(f"{path}: missing (train the model first)") from None
     except (ValueError, KeyError, TypeError) as e:

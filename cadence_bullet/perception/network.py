@@ -29,7 +29,7 @@ at full resolution: capacity for the narrow widths where it is cheap (DEEP_FLOOR
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -86,6 +86,81 @@ def resolve_activation(activation: str, alpha: int, rhos: tuple[float, ...], min
     return "relu" if active(alpha // 8, min(rhos), min_channels) >= RELU_MIN_CHANNELS else "selu"
 
 
+@dataclass(frozen=True)
+class NetworkSpec:
+    """The shape of a slimmable depth network: what its weights' layout and its price depend on.
+
+    The network (:class:`SlimmableDepthNet`), a model folder's config.json (``network``), the energy
+    pricing (:meth:`priced_size`) and the benchmarks read it; a new switch is one field here and its
+    use in the network (and in :func:`macs` where it changes the work). The defaults are DGNLNet's,
+    the paper's network: a config.json written before a switch existed, which leaves it out, means
+    its default. The fields are :class:`SlimmableDepthNet`'s arguments (its docstring says what
+    each does); ``max_depth`` in metres, ``rhos`` sorted largest first.
+    """
+
+    alpha: int = 64
+    rhos: tuple[float, ...] = (1.0,)
+    max_depth: float = 255.0
+    min_channels: int = 1
+    activation: str = "selu"
+    image_skip: bool = False
+    encoder_residuals: int = 0
+    signed_head: bool = False
+    deep_min_channels: int = 0
+
+    def __post_init__(self):
+        if int(self.alpha) < 8 or int(self.alpha) % 8:
+            raise ValueError(f"alpha {self.alpha} must be a multiple of 8")
+        rhos = tuple(sorted({float(r) for r in self.rhos}, reverse=True))
+        if not rhos or not all(0.0 < r <= 1.0 for r in rhos):
+            raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
+        if int(self.min_channels) < 1:
+            raise ValueError(f"min_channels {self.min_channels} must be >= 1")
+        if int(self.deep_min_channels) < 0:
+            raise ValueError(f"deep_min_channels {self.deep_min_channels} must be >= 0")
+        if int(self.encoder_residuals) < 0:
+            raise ValueError(f"encoder_residuals {self.encoder_residuals} must be >= 0")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation {self.activation!r} is not one of {', '.join(ACTIVATIONS)}")
+        for name, value in (("alpha", int(self.alpha)), ("rhos", rhos), ("max_depth", float(self.max_depth)),
+                            ("min_channels", int(self.min_channels)), ("image_skip", bool(self.image_skip)),
+                            ("encoder_residuals", int(self.encoder_residuals)),
+                            ("signed_head", bool(self.signed_head)),
+                            ("deep_min_channels", int(self.deep_min_channels))):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_config(cls, cfg) -> NetworkSpec:
+        """The shape an MDEConfig trains, its ``auto`` activation resolved."""
+        activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
+        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip,
+                   cfg.encoder_residuals, cfg.signed_head, cfg.deep_min_channels)
+
+    @classmethod
+    def from_json(cls, network: dict) -> NetworkSpec:
+        """The spec a config.json's ``network`` object holds (a field it leaves out: the default);
+        KeyError for a key that is not a field, ValueError for a value out of range."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(network) - names)
+        if unknown:
+            raise KeyError(f"unknown network keys {unknown}")
+        return cls(**network)
+
+    @classmethod
+    def switch_defaults(cls) -> dict:
+        """Every switch (each field but alpha, rhos and max_depth) at its default: the paper's network."""
+        return {f.name: f.default for f in fields(cls) if f.name not in ("alpha", "rhos", "max_depth")}
+
+    def to_json(self) -> dict:
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v for f in fields(self)}
+
+    def priced_size_at(self, rho: float, height_px: int, width_px: int) -> float:
+        """The size an energy profile prices width rho at, for images of ``height_px`` x ``width_px``
+        (:func:`priced_size`)."""
+        return priced_size(self.alpha, rho, self.min_channels, height_px, width_px, self.image_skip,
+                           self.encoder_residuals, self.signed_head, self.deep_min_channels)
+
+
 class SlimmableDepthNet(nn.Module):
     """Args:
         alpha: static width constant (the widest hidden layers have alpha channels); >= 8.
@@ -104,26 +179,13 @@ class SlimmableDepthNet(nn.Module):
     Input: (N, 3, H, W) uint8 RGB (normalised inside). Output: (N, 1, H, W) float32 metres.
     """
 
-    def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), max_depth: float = 255.0,
-                 min_channels: int = 1, activation: str = "selu", image_skip: bool = False,
-                 encoder_residuals: int = 0, signed_head: bool = False, deep_min_channels: int = 0):
+    def __init__(self, alpha: int = 64, rhos: tuple[float, ...] = (1.0,), **switches):
         super().__init__()
-        if alpha < 8 or alpha % 8:
-            raise ValueError(f"alpha {alpha} must be a multiple of 8")
-        rhos = tuple(sorted({float(r) for r in rhos}, reverse=True))
-        if not rhos or not all(0.0 < r <= 1.0 for r in rhos):
-            raise ValueError(f"rhos {list(rhos)} must be non-empty and each in (0, 1]")
-        if int(min_channels) < 1:
-            raise ValueError(f"min_channels {min_channels} must be >= 1")
-        if int(deep_min_channels) < 0:
-            raise ValueError(f"deep_min_channels {deep_min_channels} must be >= 0")
-        if int(encoder_residuals) < 0:
-            raise ValueError(f"encoder_residuals {encoder_residuals} must be >= 0")
-        if activation not in ACTIVATIONS:
-            raise ValueError(f"activation {activation!r} is not one of {', '.join(ACTIVATIONS)}")
-        self.alpha, self.rhos, self.max_depth = int(alpha), rhos, float(max_depth)
-        self.min_channels = m = int(min_channels)
-        self.deep_min_channels = int(deep_min_channels)
+        self.spec = spec = NetworkSpec(alpha, tuple(rhos), **switches)
+        rhos = spec.rhos
+        self.alpha, self.rhos, self.max_depth = spec.alpha, spec.rhos, spec.max_depth
+        self.min_channels = m = spec.min_channels
+        self.deep_min_channels = spec.deep_min_channels
         f = lambda level: level_floor(level, m, self.deep_min_channels)  # noqa: E731 (level k: 1/2^k resolution)
         a = self.alpha
         bn = lambda c, level: SwitchableBatchNorm2d(c, rhos, f(level))  # noqa: E731
@@ -131,7 +193,7 @@ class SlimmableDepthNet(nn.Module):
         self.enc = nn.ModuleList([SlimConv2d(enc[i], enc[i + 1], 4, 2, 1, slim_in=i > 0, min_channels=f(i + 1),
                                              min_in_channels=f(i)) for i in range(4)])
         self.enc_bn = nn.ModuleList([bn(c, i + 1) for i, c in enumerate(enc[1:])])
-        self.encoder_residuals = k = int(encoder_residuals)
+        self.encoder_residuals = k = spec.encoder_residuals
         # res[i]: the blocks after encoder stage i (empty outside RESIDUAL_STAGES)
         self.res = nn.ModuleList([nn.ModuleList([SlimConv2d(c, c, 3, 1, 1, min_channels=f(i + 1))
                                                  for _ in range(k if i in RESIDUAL_STAGES else 0)])
@@ -147,23 +209,25 @@ class SlimmableDepthNet(nn.Module):
         self.head = SlimConv2d(a // 8, a // 8, 3, 1, 1, min_channels=m)
         self.head_bn = bn(a // 8, 0)
         self.out = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m)
-        self.signed_head = bool(signed_head)
+        self.signed_head = spec.signed_head
         # the readout of relu(-x); its bias adds to out's (both start at PyTorch's default init)
-        self.out_negative = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m) if signed_head else None
-        self.image_skip = bool(image_skip)
-        self.image_conv = SlimConv2d(3, a // 8, 3, 1, 1, slim_in=False, min_channels=m) if image_skip else None
-        self.activation = activation
-        self.act = ACTIVATIONS[activation]()
+        self.out_negative = SlimConv2d(a // 8, 1, 1, slim_out=False, min_channels=m) if spec.signed_head else None
+        self.image_skip = spec.image_skip
+        self.image_conv = SlimConv2d(3, a // 8, 3, 1, 1, slim_in=False, min_channels=m) if spec.image_skip else None
+        self.activation = spec.activation
+        self.act = ACTIVATIONS[spec.activation]()
         self.register_buffer("mean", torch.tensor(RGB_MEAN).view(1, 3, 1, 1) * 255.0)
         self.register_buffer("std", torch.tensor(RGB_STD).view(1, 3, 1, 1) * 255.0)
 
     @classmethod
+    def from_spec(cls, spec: NetworkSpec) -> SlimmableDepthNet:
+        """A freshly initialised network of ``spec``'s shape."""
+        return cls(**spec.to_json())
+
+    @classmethod
     def from_config(cls, cfg) -> SlimmableDepthNet:
-        """The network an MDEConfig trains (alpha, widths, depth range, floors, activation resolved,
-        image skip, encoder residuals, signed head)."""
-        activation = resolve_activation(cfg.activation, cfg.alpha, tuple(cfg.rhos), cfg.min_channels)
-        return cls(cfg.alpha, tuple(cfg.rhos), cfg.max_depth_m, cfg.min_channels, activation, cfg.image_skip,
-                   cfg.encoder_residuals, cfg.signed_head, cfg.deep_min_channels)
+        """The network an MDEConfig trains (NetworkSpec.from_config)."""
+        return cls.from_spec(NetworkSpec.from_config(cfg))
 
     @property
     def rho(self) -> float:
@@ -236,10 +300,8 @@ class SlimmableDepthNet(nn.Module):
                 + weighted_channel_sum(tuple(torch.relu(-c) for c in channels), w_neg.view(-1), b_neg))
 
     def config(self) -> dict:
-        return {"alpha": self.alpha, "rhos": list(self.rhos), "max_depth": self.max_depth,
-                "min_channels": self.min_channels, "activation": self.activation, "image_skip": self.image_skip,
-                "encoder_residuals": self.encoder_residuals, "signed_head": self.signed_head,
-                "deep_min_channels": self.deep_min_channels}
+        """The network's shape as a model folder's config.json stores it (NetworkSpec.to_json)."""
+        return self.spec.to_json()
 
 
 @dataclass(frozen=True)

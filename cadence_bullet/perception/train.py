@@ -34,8 +34,8 @@ from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_
 from cadence_bullet.malloc import retain_freed_memory
 from cadence_bullet.outputs import owns_output
 from cadence_bullet.perception.metrics import DepthMetrics
-from cadence_bullet.perception.model_folder import NETWORK_BEFORE_SWITCHES, load_model
-from cadence_bullet.perception.network import SlimmableDepthNet, resolve_activation
+from cadence_bullet.perception.model_folder import load_model
+from cadence_bullet.perception.network import NetworkSpec, SlimmableDepthNet, resolve_activation
 from cadence_bullet.perception.slim import calibrate_batch_norm
 
 LOSS_FLOOR_M = 0.5
@@ -258,9 +258,9 @@ def _refuse_other_settings(out: Path, config: dict) -> None:
     if not path.is_file():
         return
     old = json.loads(path.read_text())
-    old_network = {**NETWORK_BEFORE_SWITCHES, **old.get("network", {})}
-    old_train = {**NETWORK_BEFORE_SWITCHES, "val_images": 0, "full_width_share": 0.0, "full_width_loss_weight": 1.0,
-                 **old.get("train", {})}
+    old_network = {**NetworkSpec.switch_defaults(), **old.get("network", {})}
+    old_train = {**NetworkSpec.switch_defaults(), "val_images": 0, "full_width_share": 0.0,
+                 "full_width_loss_weight": 1.0, **old.get("train", {})}
     if old_network != config["network"] or old_train != json.loads(json.dumps(config["train"])):
         raise DatasetError(f"{out}: holds a model trained with other settings; choose another --out")
 

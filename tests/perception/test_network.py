@@ -356,3 +356,17 @@ def test_one_channel_head_matches_a_convolution():
     conv.rho = 1.0  # 16 inputs: more than READOUT_MAX_INPUTS, a convolution
     assert not conv.is_readout()
     torch.testing.assert_close(conv(x), torch.nn.functional.conv2d(x, conv.conv.weight, conv.conv.bias))
+
+
+def test_one_network_spec_is_what_the_network_the_folder_and_the_price_read():
+    from cadence_bullet.perception.network import NetworkSpec
+
+    spec = NetworkSpec(64, (0.125, 1.0, 0.5), min_channels=4, image_skip=True, signed_head=True)
+    assert spec.rhos == (1.0, 0.5, 0.125)  # sorted largest first, as the network holds them
+    net = SlimmableDepthNet.from_spec(spec)
+    assert net.spec == spec and NetworkSpec.from_json(net.config()) == spec
+    assert spec.priced_size_at(0.125, 72, 128) == priced_size(64, 0.125, 4, 72, 128, image_skip=True, signed_head=True)
+    # a config.json written before the switches existed means the paper's network
+    assert NetworkSpec.from_json({"alpha": 64, "rhos": [1.0], "max_depth": 255.0}) == NetworkSpec(64, (1.0,))
+    with pytest.raises(KeyError, match="unknown network keys"):
+        NetworkSpec.from_json({"alpha": 64, "rhos": [1.0], "wings": 2})
