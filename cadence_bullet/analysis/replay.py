@@ -179,16 +179,16 @@ def report_flights(run_dirs: list[str | Path], out: str | Path, dpi: int = 48) -
     """A successful and a failed test flight of each run (:func:`flights_to_show`) as GIFs in
     ``out`` (``flight-RUN-success.gif``, ``flight-RUN-failure.gif``; one already there is kept:
     a resumed report renders only what is missing); per flight its run, outcome, path, file."""
-    import json
+    from cadence_bullet.nav.run import read_run
 
     out, shown = Path(out), []
     for run in map(Path, run_dirs):
-        test = json.loads((run / "test.json").read_text())
-        for outcome, path in flights_to_show(test["paths"]).items():
+        test_paths = read_run(run).paths
+        for outcome, path in flights_to_show(test_paths).items():
             file = out / f"flight-{run.name}-{outcome}.gif"
             if not file.is_file():
                 replay(run, file, "test", path, dpi=dpi)
-            record = next(p for p in test["paths"] if p["path"] == path)
+            record = next(p for p in test_paths if p["path"] == path)
             shown.append({"run": run.name, "outcome": outcome, "path": path, "steps": record["steps"],
                           "energy_mJ": record["energy_mJ"], "file": file.name})
     return shown

@@ -70,16 +70,12 @@ def _network(config: dict) -> dict | None:
 
 
 def _load_run(run: Path) -> dict:
-    try:
-        config = json.loads((run / "config.json").read_text())
-        test = json.loads((run / "test.json").read_text())
-    except FileNotFoundError as e:
-        raise DatasetError(f"{e.filename}: missing (train the policy to the end first)") from None
-    val = json.loads((run / "validation.json").read_text()) if (run / "validation.json").is_file() else []
-    timing = json.loads((run / "timing.json").read_text()) if (run / "timing.json").is_file() else {}
-    out = {"name": run.name, "mode": config["mode"], "static_rho": config["static_rho"], "config": config,
-           "network": _network(config), "validation": val, "summary": test["summary"], "paths": test["paths"],
-           "timing": timing}
+    from cadence_bullet.nav.run import read_run
+
+    r = read_run(run)
+    out = {"name": run.name, "mode": r.config["mode"], "static_rho": r.config["static_rho"], "config": r.config,
+           "network": _network(r.config), "validation": r.validation, "summary": r.summary, "paths": r.paths,
+           "timing": r.timing}
     return {**out, "label": _policy_name(_policy_key(out))}
 
 

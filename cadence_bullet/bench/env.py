@@ -59,11 +59,11 @@ def _one_policy(seed: int) -> dict:
     """Train one quick ground-truth policy with the defaults (warm start, RL, test) in a child
     process (so that its peak memory is its own), into a temporary folder; its timing.json and
     test success."""
-    import json
     import subprocess
     import sys
     import tempfile
-    from pathlib import Path
+
+    from cadence_bullet.nav.run import read_run
 
     world = folders.world("quick", seed)
     with tempfile.TemporaryDirectory() as tmp:
@@ -72,8 +72,8 @@ def _one_policy(seed: int) -> dict:
                         str(world), "--mode", "ground_truth", "--seed", "0", "--out", tmp], check=True,
                        stdout=subprocess.DEVNULL)
         total = time.perf_counter() - started
-        timing = json.loads((Path(tmp) / "timing.json").read_text())
-        test = json.loads((Path(tmp) / "test.json").read_text())["summary"]
+        result = read_run(tmp)
+        timing, test = result.timing, result.summary
     return {"warm_start_s": timing["pretrain_s"], "warm_start_phases_s": timing.get("pretrain_phases_s"),
             "policy_rl_s": timing["rl_s"], "policy_test_s": timing["test_s"], "policy_total_s": round(total, 1),
             "peak_rss_gb": timing["peak_rss_gb"], "policy_test_success": test["success_rate"]}

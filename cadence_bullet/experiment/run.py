@@ -81,7 +81,7 @@ def run_trial(spec: dict) -> dict:
     import torch
 
     from cadence_bullet.nav.checkpoints import drop_replay_buffer
-    from cadence_bullet.nav.run import check_world_inputs
+    from cadence_bullet.nav.run import check_world_inputs, read_run
     from cadence_bullet.nav.train import run_finished, train_policy
 
     os.chdir(spec["cwd"])
@@ -94,7 +94,7 @@ def run_trial(spec: dict) -> dict:
         train_policy(caches[0] if one else caches, paths[0] if one else paths, run, cfg, spec["mode"],
                      static_rho=spec["static_rho"], seed=spec["seed"], predictions=spec["predictions"])
     drop_replay_buffer(run)
-    s = json.loads((run / "test.json").read_text())["summary"]
+    s = read_run(run).summary
     return {"success_rate": s["success_rate"], "mean_energy_mJ": s["mean_energy_mJ"],
             "seconds": round(time.perf_counter() - started, 1)}
 

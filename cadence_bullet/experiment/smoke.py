@@ -199,12 +199,13 @@ def nav_rates(record: dict, cfg: Preset) -> dict:
     step, and (measured here) per environment step alone, and the replay buffer's bytes per stored
     transition."""
     from cadence_bullet.nav.env import CadenceNavEnv
+    from cadence_bullet.nav.run import read_run
 
     rl, test = [], []
     for t in record["trials"]:
         run = Path(t["run"])
-        timing = json.loads((run / "timing.json").read_text())
-        s = json.loads((run / "test.json").read_text())["summary"]
+        result = read_run(run)
+        timing, s = result.timing, result.summary
         steps = json.loads((run / "state.json").read_text())["timesteps"]
         rl.append(timing["rl_s"] / max(steps, 1))
         test.append(timing["test_s"] / max(s["paths"] * s["mean_steps"], 1))

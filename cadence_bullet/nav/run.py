@@ -3,13 +3,16 @@
 A training run's ``config.json`` stores everything needed to rebuild its env and evaluate, resume
 or report it without repeating a flag: the whole resolved preset, the algorithm, the mode and
 widths, the seed, and its inputs (world, cache, path set, the depth network's predictions), each
-with the checksum that names it. ``load_run`` reads it back; ``run_env`` rebuilds the env.
+with the checksum that names it. ``load_run`` reads it back; ``run_env`` rebuilds the env;
+``read_run`` reads a finished run's results (test.json, validation.json, timing.json), for every
+reader of them.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 from cadence_bullet.config import Preset, preset_from_dict
@@ -17,6 +20,47 @@ from cadence_bullet.errors import CadenceError, ConfigError, DatasetError
 from cadence_bullet.outputs import owns_output
 
 SCHEMA_VERSION = 2
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """A finished training run's folder, read.
+
+    ``config``: its config.json (:func:`run_record`); ``summary``: its test evaluation's summary
+    (success rate, energy in mJ, steps, per level and per world); ``paths``: one record per test
+    path (world, path, success, steps, energy); ``validation``: one record per validation
+    ([] before the first); ``timing``: seconds per phase and peak memory ({} where a run predates it).
+    """
+
+    folder: Path
+    config: dict
+    summary: dict
+    paths: list[dict]
+    validation: list[dict]
+    timing: dict
+
+
+def _json(path: Path, missing: str):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing ({missing})") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+
+
+def read_run(run_dir: str | Path) -> RunResult:
+    """The results of the finished run in ``run_dir``.
+
+    Raises:
+        DatasetError: config.json or test.json missing (not a run, or not finished) or malformed.
+    """
+    folder = Path(run_dir)
+    config = _json(folder / "config.json", "not a training run folder")
+    test = _json(folder / "test.json", "train the policy to the end first")
+    validation = _json(folder / "validation.json", "") if (folder / "validation.json").is_file() else []
+    timing = _json(folder / "timing.json", "") if (folder / "timing.json").is_file() else {}
+    return RunResult(folder, config, test["summary"], test["paths"], validation, timing)
 
 
 def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dict:
