@@ -1,4 +1,4 @@
-"""Atomic, deterministic file writing.
+"""Atomic, deterministic file writing, and reading a JSON file with one clear error line.
 
 Every artefact is written to a temporary file in the destination folder and renamed into place,
 so a killed process never leaves a half-written file under the final name. ``.npz`` archives are
@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cadence_bullet.errors import DatasetError
 
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
@@ -54,6 +56,18 @@ def named_os_error(e: BaseException, path: Path) -> BaseException:
 def json_bytes(obj: Any) -> bytes:
     """Canonical JSON encoding: sorted keys, two-space indent, trailing newline."""
     return (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
+
+
+def read_json(path: str | Path, missing: str) -> Any:
+    """The JSON in ``path``; DatasetError "PATH: missing (``missing``)" where it is not there, "PATH:
+    not valid JSON (...)" where it does not parse."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DatasetError(f"{path}: missing ({missing})") from None
+    except ValueError as e:
+        raise DatasetError(f"{path}: not valid JSON ({e})") from None
 
 
 def atomic_write_json(path: Path, obj: Any) -> None:

@@ -29,7 +29,6 @@ runs the random and greedy baselines on the same test paths, and writes into ``o
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +36,7 @@ import numpy as np
 from cadence_bullet.analysis.results import write_results
 from cadence_bullet.analysis.stats import random_union, welch_interval
 from cadence_bullet.config import Preset
+from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 from cadence_bullet.outputs import owns_output
@@ -56,17 +56,13 @@ def _network(config: dict) -> dict | None:
     cache = cache[0] if isinstance(cache, list) else cache
     if sha is None:
         return None
-    manifest = Path(cache) / "manifest.json"
+    manifest = read_manifest(Path(cache), "the cache this run's predictions came from: cadence cache and "
+                                          "cadence mde predict")
     try:
-        return json.loads(manifest.read_text())["predictions"][sha]
-    except FileNotFoundError:
-        raise DatasetError(f"{manifest}: missing (the cache this run's predictions came from; rebuild it with "
-                           "cadence cache and cadence mde predict)") from None
-    except ValueError as e:
-        raise DatasetError(f"{manifest}: not valid JSON ({e})") from None
+        return manifest["predictions"][sha]
     except KeyError:
-        raise DatasetError(f"{manifest}: records no predictions {sha[:12]} (the network this run saw; re-predict "
-                           "it with cadence mde predict)") from None
+        raise DatasetError(f"{Path(cache) / 'manifest.json'}: records no predictions {sha[:12]} (the network this "
+                           "run saw; re-predict it with cadence mde predict)") from None
 
 
 def _load_run(run: Path) -> dict:
@@ -86,7 +82,7 @@ def _baselines(run: dict, cfg: Preset) -> dict:
     c = run["config"]
     model = (c.get("inputs") or {}).get("predictions")
     cache = c["cache"][0] if isinstance(c["cache"], list) else c["cache"]
-    predicted = model is not None or json.loads((Path(cache) / "manifest.json").read_text()).get("latest_predictions")
+    predicted = model is not None or read_manifest(Path(cache), "cadence cache").get("latest_predictions")
     # priced as the static pipeline at rho 1; where no network was ever predicted (a study of
     # ground-truth policies alone) on ground truth, at no depth energy
     env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static" if predicted else "ground_truth", static_rho=1.0,
@@ -571,8 +567,8 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     try:
         cache = runs[0]["config"]["cache"]  # a run of several worlds: the first world's map
         cache = cache[0] if isinstance(cache, list) else cache
-        world_dir = Path(json.loads((Path(cache) / "manifest.json").read_text())["world_dir"])
-    except (OSError, KeyError, ValueError):
+        world_dir = Path(read_manifest(Path(cache), "cadence cache")["world_dir"])
+    except (DatasetError, KeyError):
         pass
     figures = _figures(runs, base, world_dir)
     if report["path_union"]:

@@ -190,7 +190,7 @@ class Cache:
     def register_predictions(self, model_sha: str, info: dict) -> None:
         """Record a depth network's predictions, already written beside every chunk, in the
         manifest (and as the latest); the arrays are listed in ``info["arrays"]``."""
-        manifest = json.loads((self.folder / "manifest.json").read_text())
+        manifest = read_manifest(self.folder, "scripts/build_cache.py")
         manifest["predictions"][model_sha] = info
         manifest["latest_predictions"] = model_sha
         manifest["arrays"] = sorted(set(manifest["arrays"]) | set(info["arrays"]))

@@ -27,6 +27,7 @@ import numpy as np
 
 from cadence_bullet.config import SPLITS, PathsConfig, Preset
 from cadence_bullet.data.planning import Planner
+from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.fsutil import atomic_write_json, atomic_write_npz, sha256_file
 from cadence_bullet.outputs import owns_output
@@ -93,16 +94,12 @@ def load_path_sets(paths_dir: str | Path) -> tuple[dict, dict[str, PathSet]]:
     Raises:
         DatasetError: the folder, its manifest or a split is missing or malformed.
     """
-    import json
-
     paths_dir = Path(paths_dir)
     mpath = paths_dir / "manifest.json"
-    if not mpath.is_file():
-        raise DatasetError(f"{mpath}: missing (not a path-set folder; run scripts/make_paths.py first)")
+    manifest = read_manifest(paths_dir, "scripts/make_paths.py")
     try:
-        manifest = json.loads(mpath.read_text())
         manifest["request"]["world_json_sha256"]
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
+    except (KeyError, TypeError) as e:
         raise DatasetError(f"{mpath}: malformed ({type(e).__name__}: {e})") from None
     return manifest, {s: PathSet.load(paths_dir / f"{s}.npz") for s in SPLITS}
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.fsutil import atomic_write_bytes
 from cadence_bullet.world.grid import cm_to_depth
 
@@ -21,7 +21,7 @@ def colourise_depth(depth_m: np.ndarray, max_m: float = 255.0) -> np.ndarray:
 
 def write_preview(folder: Path, n: int = 8, cols: int = 4) -> Path:
     folder = Path(folder)
-    m = json.loads((folder / "manifest.json").read_text())
+    m = read_manifest(folder, "cadence collect")
     total = m["n_samples"]
     picks = np.linspace(0, total - 1, min(n, total)).astype(int)
     tiles = []

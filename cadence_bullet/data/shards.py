@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from cadence_bullet.errors import DatasetError
-from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_bytes, sha256_file
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, read_json, sha256_bytes, sha256_file
 
 
 def npy_bytes(a: np.ndarray) -> bytes:
@@ -187,10 +187,4 @@ def verify_manifest_shards(folder: Path, manifest: dict, made_by: str) -> None:
 
 def read_manifest(folder: Path, made_by: str) -> dict:
     """A stage's manifest.json, or one DatasetError line saying which script makes it."""
-    path = Path(folder) / "manifest.json"
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: missing (run {made_by} first, or let it finish)") from None
-    except ValueError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from None
+    return read_json(Path(folder) / "manifest.json", f"run {made_by} first, or let it finish")

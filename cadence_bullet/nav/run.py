@@ -16,7 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from cadence_bullet.config import Preset, preset_from_dict
+from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import CadenceError, ConfigError, DatasetError
+from cadence_bullet.fsutil import read_json
 from cadence_bullet.outputs import owns_output
 
 SCHEMA_VERSION = 2
@@ -40,15 +42,6 @@ class RunResult:
     timing: dict
 
 
-def _json(path: Path, missing: str):
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: missing ({missing})") from None
-    except ValueError as e:
-        raise DatasetError(f"{path}: not valid JSON ({e})") from None
-
-
 def read_run(run_dir: str | Path) -> RunResult:
     """The results of the finished run in ``run_dir``.
 
@@ -56,10 +49,10 @@ def read_run(run_dir: str | Path) -> RunResult:
         DatasetError: config.json or test.json missing (not a run, or not finished) or malformed.
     """
     folder = Path(run_dir)
-    config = _json(folder / "config.json", "not a training run folder")
-    test = _json(folder / "test.json", "train the policy to the end first")
-    validation = _json(folder / "validation.json", "") if (folder / "validation.json").is_file() else []
-    timing = _json(folder / "timing.json", "") if (folder / "timing.json").is_file() else {}
+    config = read_json(folder / "config.json", "not a training run folder")
+    test = read_json(folder / "test.json", "train the policy to the end first")
+    validation = read_json(folder / "validation.json", "") if (folder / "validation.json").is_file() else []
+    timing = read_json(folder / "timing.json", "") if (folder / "timing.json").is_file() else {}
     return RunResult(folder, config, test["summary"], test["paths"], validation, timing)
 
 
@@ -211,7 +204,7 @@ def check_world_inputs(worlds: list[str | Path], ground_truth: bool, predictions
             raise DatasetError(f"{p}: missing (the path set of {w}; make it with: cadence paths --world {w} "
                                f"--out {p})")
         if not ground_truth:
-            manifest = json.loads((cache / "manifest.json").read_text())
+            manifest = read_manifest(cache, "cadence cache")
             sha = predictions or manifest.get("latest_predictions")
             if sha not in manifest.get("predictions", {}):
                 raise DatasetError(f"{cache}: no depth-network predictions {sha or ''} (make them with: "
