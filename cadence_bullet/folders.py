@@ -12,7 +12,18 @@ the CLI, the benchmarks and the Makefile take them from.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+
+OneOrMore = str | Path | Sequence[str | Path]
+"""A folder of one world (a cache, a path set, a data set) or one per world, in world order: what
+the env, the trainer and a run's config.json take (one world: a folder; several: a list)."""
+
+
+def as_list(folders: OneOrMore) -> list[Path]:
+    """``folders`` as a list of Paths, one a world."""
+    return [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
+
 
 
 def world(preset: str, seed: int) -> Path:

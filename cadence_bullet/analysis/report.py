@@ -38,6 +38,7 @@ from cadence_bullet.analysis.stats import random_union, welch_interval
 from cadence_bullet.config import Preset
 from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import DatasetError
+from cadence_bullet.folders import as_list
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
 from cadence_bullet.outputs import owns_output
 
@@ -52,10 +53,9 @@ def _network(config: dict) -> dict | None:
             another policy's row and change every headline percentage).
     """
     sha = (config.get("inputs") or {}).get("predictions")
-    cache = config.get("cache")
-    cache = cache[0] if isinstance(cache, list) else cache
     if sha is None:
         return None
+    cache = as_list(config["cache"])[0]
     manifest = read_manifest(Path(cache), "the cache this run's predictions came from: cadence cache and "
                                           "cadence mde predict")
     try:
@@ -81,7 +81,7 @@ def _baselines(run: dict, cfg: Preset) -> dict:
 
     c = run["config"]
     model = (c.get("inputs") or {}).get("predictions")
-    cache = c["cache"][0] if isinstance(c["cache"], list) else c["cache"]
+    cache = as_list(c["cache"])[0]
     predicted = model is not None or read_manifest(Path(cache), "cadence cache").get("latest_predictions")
     # priced as the static pipeline at rho 1; where no network was ever predicted (a study of
     # ground-truth policies alone) on ground truth, at no depth energy
@@ -565,8 +565,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
             report["runs"][r["name"]]["width_behaviour"] = b
     world_dir = None
     try:
-        cache = runs[0]["config"]["cache"]  # a run of several worlds: the first world's map
-        cache = cache[0] if isinstance(cache, list) else cache
+        cache = as_list(runs[0]["config"]["cache"])[0]  # a run of several worlds: the first world's map
         world_dir = Path(read_manifest(Path(cache), "cadence cache")["world_dir"])
     except (DatasetError, KeyError):
         pass

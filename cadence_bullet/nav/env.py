@@ -65,6 +65,7 @@ from cadence_bullet import seeds
 from cadence_bullet.config import MODES, Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.errors import ConfigError
+from cadence_bullet.folders import OneOrMore, as_list
 from cadence_bullet.nav import observation, reward
 from cadence_bullet.nav.backends import CacheBackend, open_backends
 from cadence_bullet.nav.map_planner import PerceivedRoute
@@ -111,10 +112,6 @@ class Episode:
     """The route planned on that map (``nav.map_plan_in_obs``)."""
 
 
-def _as_list(v) -> list:
-    return list(v) if isinstance(v, (list, tuple)) else [v]
-
-
 class CadenceNavEnv(gym.Env):
     """Args:
         cache_dir: observation cache with the model's predictions (``cadence mde predict``), or a
@@ -135,7 +132,7 @@ class CadenceNavEnv(gym.Env):
 
     metadata = {"render_modes": []}
 
-    def __init__(self, cache_dir: str | Path | None, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
+    def __init__(self, cache_dir: OneOrMore | None, paths_dir: OneOrMore, cfg: Preset, mode: str = "adaptive",
                  static_rho: float = 1.0, split: str = "train", seed: int = 0, curriculum: dict | None = None,
                  model: str | None = None, backend: str | CacheBackend = "cache", world_dir: str | Path | None = None,
                  model_dir: str | Path | None = None):
@@ -143,7 +140,8 @@ class CadenceNavEnv(gym.Env):
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
-        caches, paths_dirs = _as_list(cache_dir), _as_list(paths_dir)
+        # no cache: the live backend alone, one world
+        caches, paths_dirs = [None] if cache_dir is None else as_list(cache_dir), as_list(paths_dir)
         if len(caches) != len(paths_dirs):
             raise ConfigError(f"{len(caches)} caches for {len(paths_dirs)} path sets: give one of each per world")
         backends = open_backends(caches, len(paths_dirs), cfg, mode == "ground_truth", model, backend, world_dir,
@@ -405,7 +403,7 @@ def fly_paths(env: CadenceNavEnv, policy, split: str, indices: list[int], batch:
         active = still
 
 
-def training_envs(cache_dir: str | Path, paths_dir: str | Path, cfg: Preset, mode: str = "adaptive",
+def training_envs(cache_dir: OneOrMore, paths_dir: OneOrMore, cfg: Preset, mode: str = "adaptive",
                   static_rho: float = 1.0, seed: int = 0, model: str | None = None) -> DummyVecEnv:
     """``cfg.dqn.n_envs`` cache envs in one process (SB3's DummyVecEnv), sharing one backend (the
     policy-resolution maps are built once, not once per env). Env 0 is seeded with ``seed`` (it is the

@@ -35,6 +35,7 @@ from cadence_bullet import seeds
 from cadence_bullet.config import Preset
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.errors import CadenceError
+from cadence_bullet.folders import OneOrMore
 from cadence_bullet.fsutil import atomic_write_json
 from cadence_bullet.nav import checkpoints
 from cadence_bullet.nav.algorithms import load_policy, make_model
@@ -92,7 +93,7 @@ def run_finished(out: str | Path, cfg: Preset) -> bool:
 
 
 @owns_output("run")
-def train_policy(cache_dir: str | Path, paths_dir: str | Path, out: str | Path, cfg: Preset, mode: str,
+def train_policy(cache_dir: OneOrMore, paths_dir: OneOrMore, out: str | Path, cfg: Preset, mode: str,
                  static_rho: float = 1.0, seed: int = 0, progress: bool = False, predictions: str | None = None
                  ) -> dict:
     """``cache_dir`` and ``paths_dir``: one world's, or lists of several worlds' (training episodes

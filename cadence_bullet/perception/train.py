@@ -30,6 +30,7 @@ from torch.utils.data import DataLoader
 from cadence_bullet import seeds
 from cadence_bullet.config import DEPTH_LOSSES, MDEConfig
 from cadence_bullet.errors import DatasetError
+from cadence_bullet.folders import OneOrMore, as_list
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, sha256_file
 from cadence_bullet.malloc import retain_freed_memory
 from cadence_bullet.outputs import owns_output
@@ -220,7 +221,7 @@ def _save_checkpoint(path: Path, net, opt, sched, state: dict) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def world_splits(datasets: str | Path | list[str | Path] | tuple[str | Path, ...], split: str):
+def world_splits(datasets: OneOrMore, split: str):
     """One split of one data set, or of several (images of several worlds) joined in the order given.
 
     Every data set must hold samples of the split and share the first one's image size, depth
@@ -231,7 +232,7 @@ def world_splits(datasets: str | Path | list[str | Path] | tuple[str | Path, ...
     """
     from cadence_bullet.data.dataset import RGBDDataset
 
-    folders = [Path(d) for d in ([datasets] if isinstance(datasets, (str, Path)) else datasets)]
+    folders = as_list(datasets)
     if not folders:
         raise DatasetError("no data set given")
     parts = [RGBDDataset(d, split) for d in folders]
@@ -304,7 +305,7 @@ def _log_epoch(writer, epoch: int, train_loss: dict[str, float], val: dict[str, 
     writer.flush()
 
 
-def train_mde(dataset: str | Path | list[str | Path], out: str | Path, cfg: MDEConfig, seed: int = 0,
+def train_mde(dataset: OneOrMore, out: str | Path, cfg: MDEConfig, seed: int = 0,
               progress: bool = True, log=print) -> dict:
     """Train (or resume training) into ``out`` on one data set or on several (their train splits
     joined, validation on their val splits joined; the first is the model's own, whose test split
