@@ -237,13 +237,12 @@ def summary_figures(runs: list[dict], base: dict) -> dict[str, bytes]:
     return figs
 
 
-def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
-    from cadence_bullet.plotting import plt, png_bytes
+def _learning_curves_figure(runs: list[dict]) -> bytes:
+    """Validation success against environment steps, per policy: the mean over seeds, min-max band."""
+    from cadence_bullet.plotting import plt
 
-    figs = {}
-    groups = _by_policy(runs)
     fig, ax = plt.subplots(figsize=(6, 3.6))
-    for name, members in groups.items():  # the mean over seeds on the union of their steps, min-max band
+    for name, members in _by_policy(runs).items():  # the mean over seeds on the union of their steps
         curves = [([v["timesteps"] for v in r["validation"]], [v["success_rate"] for v in r["validation"]])
                   for r in members if r["validation"]]
         if curves:  # up to where the shortest run stopped (early stopping): no seed is extrapolated
@@ -253,78 +252,101 @@ def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, 
             (line,) = ax.plot(steps, ys.mean(0), marker=".", label=f"{name} ({len(curves)} seeds)")
             if len(curves) > 1:
                 ax.fill_between(steps, ys.min(0), ys.max(0), color=line.get_color(), alpha=0.2)
-    figs["learning_curves.png"] = _finish(fig, ax, "environment steps", "validation success")
+    return _finish(fig, ax, "environment steps", "validation success")
 
-    figs.update(summary_figures(runs, base))
 
+def _rho_map_figure(run: dict, world_dir: Path) -> bytes | None:
+    """The mean width an adaptive run perceived each hold-out cell at, all headings and moving left,
+    on the world's occupancy; None where the world folder has no occupancy."""
+    from cadence_bullet.plotting import plt, png_bytes
+
+    if not (world_dir / "occupancy.npz").is_file():
+        return None
+    from cadence_bullet.world.spec import load_grids
+
+    on_map = [p for p in run["paths"] if p.get("world", world_dir.name) == world_dir.name]
+    _, wcfg, grids = load_grids(world_dir)
+    occ, size, holdout = grids["occupied"], wcfg.size_m, grids["holdout"]
+    n, half = occ.shape[0], wcfg.size_m / 2
+    ix, iy = np.nonzero(holdout)  # the test paths fly in the hold-out quadrant: draw that only
+    box = (ix.min(), ix.max() + 1, iy.min(), iy.max() + 1) if len(ix) else (0, n, 0, n)
+    res = size / n
+    extent = (-half + box[0] * res, -half + box[1] * res, -half + box[2] * res, -half + box[3] * res)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4.2))
+    for ax, left, title in ((axes[0], False, "all headings"), (axes[1], True, "moving left (-x)")):
+        grid = perceived_width_grid(on_map, n, size, moving_left=left)[box[0]:box[1], box[2]:box[3]]
+        ax.imshow(occ[box[0]:box[1], box[2]:box[3]].T, origin="lower", extent=extent, cmap="Greys", alpha=0.35)
+        im = ax.imshow(grid.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_title(f"{title}: {int(np.isfinite(grid).sum())} cells", fontsize=9)
+    fig.colorbar(im, ax=axes, label="mean width rho perceived in the cell")
+    fig.suptitle("adaptive policy, hold-out test paths: the width of each depth map where it was "
+                 "perceived", fontsize=9)
+    return png_bytes(fig)
+
+
+def _rho_factors_figure(run: dict) -> bytes:
+    """An adaptive run's mean width against the clutter in view and the distance to the target."""
+    from cadence_bullet.plotting import plt, png_bytes
+
+    st = _rho_stats(run["paths"])
+    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    for ax, key, xlabel in ((axes[0], "depth", "mean depth of the FIFO (m): low = cluttered"),
+                            (axes[1], "dist", "distance to the target (m)")):
+        cx, my, sd, count = _binned(st[key], st["rho"])
+        ax.errorbar(cx, my, yerr=sd, fmt="o-", capsize=3)
+        for x, y, k in zip(cx, my, count, strict=True):
+            ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(0, 6), fontsize=6, ha="center")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("mean rho chosen (+- sd; steps)")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+def _rho_behaviour_figure(run: dict) -> bytes:
+    """An adaptive run's width against whether its move was stopped and the move's magnitude, and
+    how many steps in a row it keeps a width."""
+    from cadence_bullet.plotting import plt, png_bytes
+
+    b = width_behaviour(run["paths"], run["config"]["preset"]["drone"]["move_magnitudes_m"])
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for ax, (title, groups) in zip(axes[:2], (("the move the width came with was stopped by the avoidance",
+                                               b["avoided"]),
+                                              ("the move's magnitude (m; 0: a rotation)", b["magnitude"])),
+                                   strict=True):
+        keys = list(groups)
+        means = [groups[k]["mean"] for k in keys]
+        ax.bar(range(len(keys)), means, yerr=[groups[k]["sd"] for k in keys], capsize=3, color="tab:purple")
+        ax.set_xticks(range(len(keys)), [f"{k}\n({groups[k]['steps']})" for k in keys], fontsize=7)
+        ax.set_title(title, fontsize=8)
+        ax.set_ylabel("mean rho chosen (+- sd; steps)")
+        ax.set_ylim(0, 1.05)
+    for rho, lengths in b["persistence"].items():
+        counts = np.bincount(lengths)
+        axes[2].plot(np.arange(1, len(counts)), counts[1:], marker=".", label=f"rho {rho:g}")
+    axes[2].set_xlabel("steps a width is kept in a row")
+    axes[2].set_ylabel("runs")
+    axes[2].set_yscale("log")
+    axes[2].legend(fontsize=7)
+    axes[2].grid(alpha=0.3)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+def _figures(runs: list[dict], base: dict, world_dir: Path | None) -> dict[str, bytes]:
+    """Every figure of a report from run folders, by file name; the adaptive ones from the first
+    adaptive run (its map drawn on ``world_dir``, one world's, where given)."""
+    figs = {"learning_curves.png": _learning_curves_figure(runs), **summary_figures(runs, base)}
     adaptive = [r for r in runs if r["mode"] == "adaptive"]
     if adaptive:
-        # the map is one world's: a run of several worlds draws that world's paths on it
-        name = world_dir.name if world_dir is not None else None
-        on_map = [p for p in adaptive[0]["paths"] if p.get("world", name) == name]
-        if world_dir is not None and (world_dir / "occupancy.npz").is_file():
-            from cadence_bullet.world.spec import load_grids
-
-            _, wcfg, grids = load_grids(world_dir)
-            occ, size, holdout = grids["occupied"], wcfg.size_m, grids["holdout"]
-            n, half = occ.shape[0], wcfg.size_m / 2
-            ix, iy = np.nonzero(holdout)  # the test paths fly in the hold-out quadrant: draw that only
-            box = (ix.min(), ix.max() + 1, iy.min(), iy.max() + 1) if len(ix) else (0, n, 0, n)
-            res = size / n
-            extent = (-half + box[0] * res, -half + box[1] * res, -half + box[2] * res, -half + box[3] * res)
-            fig, axes = plt.subplots(1, 2, figsize=(9, 4.2))
-            for ax, left, title in ((axes[0], False, "all headings"), (axes[1], True, "moving left (-x)")):
-                grid = perceived_width_grid(on_map, n, size, moving_left=left)[box[0]:box[1], box[2]:box[3]]
-                ax.imshow(occ[box[0]:box[1], box[2]:box[3]].T, origin="lower", extent=extent, cmap="Greys",
-                          alpha=0.35)
-                im = ax.imshow(grid.T, origin="lower", extent=extent, cmap="viridis", vmin=0, vmax=1)
-                ax.set_xlabel("x (m)")
-                ax.set_ylabel("y (m)")
-                ax.set_title(f"{title}: {int(np.isfinite(grid).sum())} cells", fontsize=9)
-            fig.colorbar(im, ax=axes, label="mean width rho perceived in the cell")
-            fig.suptitle("adaptive policy, hold-out test paths: the width of each depth map where it was "
-                         "perceived", fontsize=9)
-            figs["rho_map.png"] = png_bytes(fig)
-
-        st = _rho_stats(adaptive[0]["paths"])
-        fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
-        for ax, key, xlabel in ((axes[0], "depth", "mean depth of the FIFO (m): low = cluttered"),
-                                (axes[1], "dist", "distance to the target (m)")):
-            cx, my, sd, count = _binned(st[key], st["rho"])
-            ax.errorbar(cx, my, yerr=sd, fmt="o-", capsize=3)
-            for x, y, k in zip(cx, my, count, strict=True):
-                ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(0, 6), fontsize=6, ha="center")
-            ax.set_xlabel(xlabel)
-            ax.set_ylabel("mean rho chosen (+- sd; steps)")
-            ax.set_ylim(-0.05, 1.05)
-            ax.grid(alpha=0.3)
-        fig.tight_layout()
-        figs["rho_factors.png"] = png_bytes(fig)
-
-        b = width_behaviour(adaptive[0]["paths"], adaptive[0]["config"]["preset"]["drone"]["move_magnitudes_m"])
-        fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-        for ax, (title, groups) in zip(axes[:2], (("the move the width came with was stopped by the avoidance",
-                                                   b["avoided"]),
-                                                  ("the move's magnitude (m; 0: a rotation)", b["magnitude"])),
-                                       strict=True):
-            keys = list(groups)
-            means = [groups[k]["mean"] for k in keys]
-            ax.bar(range(len(keys)), means, yerr=[groups[k]["sd"] for k in keys], capsize=3, color="tab:purple")
-            ax.set_xticks(range(len(keys)), [f"{k}\n({groups[k]['steps']})" for k in keys], fontsize=7)
-            ax.set_title(title, fontsize=8)
-            ax.set_ylabel("mean rho chosen (+- sd; steps)")
-            ax.set_ylim(0, 1.05)
-        runs_of = b["persistence"]
-        for rho, lengths in runs_of.items():
-            counts = np.bincount(lengths)
-            axes[2].plot(np.arange(1, len(counts)), counts[1:], marker=".", label=f"rho {rho:g}")
-        axes[2].set_xlabel("steps a width is kept in a row")
-        axes[2].set_ylabel("runs")
-        axes[2].set_yscale("log")
-        axes[2].legend(fontsize=7)
-        axes[2].grid(alpha=0.3)
-        fig.tight_layout()
-        figs["rho_behaviour.png"] = png_bytes(fig)
+        rho_map = _rho_map_figure(adaptive[0], world_dir) if world_dir is not None else None
+        if rho_map is not None:
+            figs["rho_map.png"] = rho_map
+        figs["rho_factors.png"] = _rho_factors_figure(adaptive[0])
+        figs["rho_behaviour.png"] = _rho_behaviour_figure(adaptive[0])
     return figs
 
 
