@@ -14,7 +14,7 @@ from cadence_bullet.config import get_preset
 def run(seed: int = 7, log=print, n_moves: int = 2000) -> dict:
     from cadence_bullet.sim._bullet import pybullet as p
     from cadence_bullet.sim.drone import KinematicDrone
-    from cadence_bullet.sim.moves import move_agreement, world_motion
+    from cadence_bullet.sim.free_steps import move_agreement, world_motion
     from cadence_bullet.sim.scene import load_world
     from cadence_bullet.world.build import generate_world
     from cadence_bullet.world.motion import GridMotion

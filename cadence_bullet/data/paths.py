@@ -170,7 +170,7 @@ def make_paths(world_dir: str | Path, out: str | Path, cfg: Preset, seed: int, r
     """
     if region not in REGIONS:
         raise ConfigError(f"region {region!r} is not one of {', '.join(REGIONS)}")
-    from cadence_bullet.sim.moves import world_motion
+    from cadence_bullet.sim.free_steps import world_motion
     from cadence_bullet.world.spec import load_grids
 
     world_dir, out = Path(world_dir).resolve(), Path(out)

@@ -136,7 +136,7 @@ def measure_rates(cfg: Preset, out: Path, log=print) -> dict:
     def paths_rate() -> dict:
         # A* on the full-size grid; its step table from the occupancy grid (the live drone's table
         # for a whole paper world takes longer than the smoke may: it is priced by world_rate)
-        from cadence_bullet.sim.moves import moves_key
+        from cadence_bullet.sim.free_steps import moves_key
         from cadence_bullet.world.motion import steps_from_free
 
         table = steps_from_free(~load_grids(side)[2]["occupied"])

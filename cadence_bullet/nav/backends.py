@@ -13,7 +13,7 @@ which itself keeps only the task (reward, time limit, the FIFO, where episodes c
   rendered depth (``ground_truth``) or the depth network's prediction at width rho.
 
 ``CacheBackend`` looks both up (the table of the live drone's free steps, computed once per world
-by :mod:`cadence_bullet.sim.moves`; the observation cache with the network's predictions): no
+by :mod:`cadence_bullet.sim.free_steps`; the observation cache with the network's predictions): no
 PyBullet, no network, ~75,000 steps/s. ``LiveBackend`` flies the ray-tested drone in PyBullet,
 renders the camera and runs the slimmable network on the image, quantised like the cache
 (centimetres), so that the same episode and actions give the same moves and observations.
@@ -76,7 +76,7 @@ class CacheBackend(_Perception):
     """
 
     def __init__(self, cache_dir: str | Path, cfg: Preset, ground_truth: bool, model: str | None = None):
-        from cadence_bullet.sim.moves import world_motion
+        from cadence_bullet.sim.free_steps import world_motion
         from cadence_bullet.world.spec import world_checksum
 
         self.cache = Cache(cache_dir)
@@ -150,7 +150,7 @@ class LiveBackend(_Perception):
     def __init__(self, world_dir: str | Path, cfg: Preset, ground_truth: bool, model_dir: str | Path | None = None):
         from cadence_bullet.sim.camera import Camera
         from cadence_bullet.sim.drone import KinematicDrone
-        from cadence_bullet.sim.moves import world_motion
+        from cadence_bullet.sim.free_steps import world_motion
         from cadence_bullet.sim.scene import connect, load_world
         from cadence_bullet.world.spec import world_checksum
 

@@ -9,7 +9,7 @@ next cell is on the map and free in the flight grid and the distance sensor, loo
 step from the cell centre, reads at least one cell plus ``collision_threshold_m``; the move stops
 at the first step that is not. Collisions never happen and never end anything. The same model
 without PyBullet is :class:`cadence_bullet.world.motion.GridMotion` over the table of every free
-step that :func:`cadence_bullet.sim.moves.world_motion` computes with this drone (cache mode), so
+step that :func:`cadence_bullet.sim.free_steps.world_motion` computes with this drone (cache mode), so
 the two agree on every move by construction.
 """
 

@@ -85,7 +85,7 @@ class GridMotion:
         grid_res_m: cell size, metres; every magnitude must be a multiple of it.
         magnitudes_m: move magnitudes, metres.
         step_free: (4, n, n) bool, which single steps are free (the live drone's definition, see
-            :func:`cadence_bullet.sim.moves.world_motion`); None: a step is free where it lands on a
+            :func:`cadence_bullet.sim.free_steps.world_motion`); None: a step is free where it lands on a
             free cell (:func:`steps_from_free`).
     """
 

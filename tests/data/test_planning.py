@@ -11,7 +11,7 @@ from cadence_bullet.config import get_preset
 from cadence_bullet.data.paths import level_of
 from cadence_bullet.data.planning import Planner, by_target
 from cadence_bullet.sim.drone import KinematicDrone
-from cadence_bullet.sim.moves import move_agreement, world_motion
+from cadence_bullet.sim.free_steps import move_agreement, world_motion
 from cadence_bullet.sim.scene import load_world
 from cadence_bullet.world.build import generate_world
 from cadence_bullet.world.motion import GridMotion

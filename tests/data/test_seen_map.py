@@ -7,7 +7,7 @@ from cadence_bullet.config import get_preset
 from cadence_bullet.data.paths import load_path_sets, make_paths
 from cadence_bullet.data.planning import Planner
 from cadence_bullet.data.seen_map import SeenMap, visible_cells
-from cadence_bullet.sim.moves import world_motion
+from cadence_bullet.sim.free_steps import world_motion
 from cadence_bullet.world.motion import GridMotion
 
 
