@@ -276,121 +276,70 @@ class MDEConfig:
     images at batch 32 / 16 reached AbsRel 0.248 / 0.229 at rho 1, with the gradient term batch
     32 / 16 / 8 0.220 / 0.186 / 0.172; in an equal time batch 16 and 8 tie (0.176 / 0.172)."""
     lr: float = 1e-2
-    """Peak learning rate (AdamW, cosine decay over the epochs). At 2e-3 the narrow widths barely learn
-    in a short budget (rho 1/8 near-range AbsRel 5.7 after 3 epochs of 3,000 images, 0.54 at 1e-2); 1.5e-2
-    with the signed head (README's probes): rho 1 AbsRel 0.137 -> 0.131 at seed 0, 0.128 -> 0.134 at seed 7."""
+    """Peak learning rate (AdamW, cosine decay over the epochs)."""
     weight_decay: float = 1e-4
     """AdamW weight decay."""
     patience: int = 10
     """Stop after this many epochs without a better validation loss (quick: never; the cosine schedule
     runs its course, and a noisy narrow width once stopped a run at epoch 6 of 11)."""
     loss: str = "log_l1"
-    """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth,
-    ``inv_l1`` on inverse depth or ``rel_l1``, the AbsRel itself (all three weigh near range;
-    perception.train.depth_loss). ``rel_l1`` was measured worse than ``log_l1`` (short budget, rho 1
-    AbsRel 0.298 against 0.248: it learns to guess near)."""
+    """Per-pixel loss: ``l1`` on depth / max_depth (the paper's), ``log_l1`` on log depth, ``inv_l1`` on inverse
+    depth or ``rel_l1``, the AbsRel itself (the last three weigh near range; perception.train.depth_loss)."""
     augment: bool = False
     """Random horizontal flips and brightness/contrast/colour jitter of the training images (the
     network underfits its budget and the test images are rendered as the training ones: off for
     quick, rho 1 AbsRel 0.186 -> 0.180 in the short budget; the paper preset keeps them)."""
     grad_weight: float = 0.5
     """Weight of the gradient-matching term on log depth beside ``loss`` (0: off, the paper's;
-    perception.train.gradient_loss): sharp depth edges where the truth has them. Short budget, rho 1
-    AbsRel 0.248 -> 0.220, R2 without sky 0.44 -> 0.62; weight 1.0 was worse than 0.5 (the sky trap), and
-    with the signed head mixed (short budget, rho 1 AbsRel 0.137 -> 0.128 at seed 0, 0.128 -> 0.139 at seed 7)."""
+    perception.train.gradient_loss): sharp depth edges where the truth has them."""
     min_channels: int = 4
-    """Every hidden layer of configuration I keeps at least this many channels at any width (1: the
-    paper's ceil(rho * C), which at alpha 64 and rho 1/8 leaves one channel at full resolution;
-    configuration II, whose point is sizes 2 and 1, keeps the paper's rule). A floored width does
-    more work than a static network of size alpha * rho and is priced at the static size of equal
-    multiply-accumulates (perception.network.priced_size: quick's rho 1/4 and 1/8 at sizes 24.9 and
-    23.4). Short budget, rho 1/8 AbsRel 0.321 / 0.251 / 0.224 / 0.180 with floor 1 / 2 / 4 / 8
-    (priced sizes 8 / 12.6 / 23.4 / 45.6), rho 1 0.176 / 0.177 / 0.184 / 0.173."""
+    """Every hidden layer keeps at least this many channels at any width (1: the paper's ceil(rho * C), which at
+    alpha 64 and rho 1/8 leaves one channel at full resolution). A floored width does more work than a static
+    network of size alpha * rho and is priced at the static size of equal multiply-accumulates
+    (perception.network.priced_size)."""
     deep_min_channels: int = 8
-    """A second channel floor for the hidden layers at 1/4, 1/8 and 1/16 resolution (0: ``min_channels``
-    there too, the paper preset's and configuration II's; perception.network.DEEP_FLOOR_WHY): the narrow
-    widths' capacity where a channel is cheap. Quick, full budget, AbsRel at rho 1 / 1/2 / 1/4 / 1/8 (10,000
-    test images), seeds 7 / 0: 0.0798 / 0.097 / 0.114 / 0.126 and 0.085 / 0.105 / 0.120 / 0.132 without,
-    0.083 / 0.099 / 0.107 / 0.111 and 0.084 / 0.101 / 0.106 / 0.109 with 8; delta < 1.25 at rho 1/8 0.836
-    and 0.826 -> 0.863 and 0.855. Priced sizes of rho 1/4 and 1/8 29.8 / 28.0 -> 32.1 / 31.1; no
-    measurable training time."""
+    """A second channel floor for the hidden layers at 1/4, 1/8 and 1/16 resolution, where a channel costs 1/16
+    to 1/256 of one at full resolution (0: ``min_channels`` there too, the paper's): the narrow widths' capacity
+    where it is cheap."""
     activation: str = "auto"
-    """Activation after every hidden layer's batch norm: ``selu`` (DGNLNet's, the paper preset's),
-    ``relu``, or ``auto`` (quick, tiny): ReLU where every hidden layer keeps at least 4 channels at
-    every width, SELU where one is narrower (perception.network.resolve_activation). After batch norm
-    SELU's negative branch only slows learning; but a ReLU layer of one or two channels dies (its few
-    units go negative everywhere and the depth map goes constant). Short budget (3 epochs of 3,000
-    images), AbsRel at rho 1, SELU against ReLU: static alpha 64 0.175 / 0.134 (ELU 0.172, SiLU 0.149;
-    seed 7: 0.176 / 0.147), quick's slimmable network at rho 1 / 1/2 / 1/4 / 1/8 0.184 / 0.209 / 0.218 /
-    0.224 against 0.146 / 0.166 / 0.185 / 0.196; static alpha 16 (2 channels at full resolution)
-    0.251 / 0.353 and 8 0.344 / 0.496, configuration II's sizes 2 and 1 0.399 / 0.414 against 0.574 /
-    0.574 (one constant map)."""
+    """Activation after every hidden layer's batch norm: ``selu`` (DGNLNet's, the paper's), ``relu``, or
+    ``auto``: ReLU where every hidden layer keeps at least 4 channels at every width, SELU where one is narrower
+    (perception.network.resolve_activation; a ReLU layer of one or two channels dies)."""
     image_skip: bool = True
-    """The head also convolves the image at full resolution (perception.network; DGNLNet's first
-    layer halves the resolution, so its head sees full-resolution detail only through the decoder).
-    Short budget (3 epochs of 3,000 images, 2,000 test images), seeds 0 / 7, AbsRel at rho 1 / 1/2 /
-    1/4 / 1/8: 0.146 / 0.166 / 0.185 / 0.196 and 0.141 / 0.161 / 0.164 / 0.172 without, 0.142 / 0.159 /
-    0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170 with; R2 without sky +0.03 to +0.07 at every width.
-    It adds 27 multiply-accumulates per pixel and active head channel: priced sizes 67.2 / 35.1 / 28.8
-    / 27.4 against 64 / 32 / 24.9 / 23.4 (perception.network.priced_size); 1.14x the training time."""
+    """The head also convolves the image at full resolution, a 3x3 convolution 3 -> alpha / 8 added before its
+    norm (DGNLNet's first layer halves the resolution, so its head sees full-resolution detail only through the
+    decoder). Adds 27 multiply-accumulates per pixel and active head channel, priced by
+    perception.network.priced_size."""
     encoder_residuals: int = 1
-    """Residual 3x3 blocks x + act(bn(conv(x))) after each encoder stage at 1/4, 1/8 and 1/16
-    resolution (perception.network.RESIDUAL_STAGES; 0: DGNLNet's encoder, one convolution a stage, the
-    paper preset's). Short budget (3 epochs of 3,000 images, 2,000 test images), seeds 0 / 7, AbsRel
-    at rho 1 / 1/2 / 1/4 / 1/8: none 0.142 / 0.159 / 0.174 / 0.180 and 0.134 / 0.144 / 0.158 / 0.170;
-    one 0.137 / 0.149 / 0.159 / 0.169 and 0.132 / 0.136 / 0.149 / 0.158; two 0.132 / 0.150 / 0.162 /
-    0.167 and 0.132 / 0.147 / 0.159 / 0.173; one also at 1/2 resolution (seed 0) 0.133 / 0.147 / 0.159 /
-    0.169. The committed quick model, against the same recipe without: AbsRel 0.088 -> 0.0805 at rho
-    1, 0.136 -> 0.127 at rho 1/8, near AbsRel 0.131 -> 0.119 and 0.208 -> 0.192, but R2 without sky
-    0.842 -> 0.807 at rho 1/8. One block a stage adds 4.4 M multiply-accumulates at rho 1 (priced sizes
-    73.2 / 37.9 / 29.7 / 27.9 against 67.2 / 35.1 / 28.8 / 27.4: perception.network.priced_size) and
-    1.10x the time of a training step. Two of eight 3-epoch runs with blocks lost the sky at the narrow
-    widths (docs/ablations.md: mde.signed_head)."""
+    """Residual 3x3 blocks x + act(bn(conv(x))) after each encoder stage at 1/4, 1/8 and 1/16 resolution
+    (perception.network.RESIDUAL_STAGES; 0: DGNLNet's encoder, one convolution a stage, the paper's). Priced by
+    perception.network.priced_size."""
     signed_head: bool = True
-    """The depth output reads the head's normalised features with both signs, relu(x) and relu(-x),
-    each by its own 1x1 weights, in place of the activation and one 1x1 convolution (False: DGNLNet's,
-    the paper preset's; perception.network.SIGNED_HEAD_WHY). Quick short budget (3 epochs of 3,000
-    images), AbsRel at rho 1 / 1/2 / 1/4 / 1/8: seed 0 0.143 / 0.262 / 0.274 / 0.281 without (the
-    narrow widths trapped, every sky pixel at 172.6 m; a per-width output bias did not free them: 0.224
-    / 0.238 / 0.247 at the narrow widths) and 0.138 / 0.150 / 0.159 / 0.176 with; seed 7 0.130 / 0.156
-    / 0.173 / 0.181 and 0.139 / 0.154 / 0.164 / 0.169. Full budget (the committed quick model, seed
-    7): AbsRel 0.0805 / 0.100 / 0.115 / 0.127 -> 0.0798 / 0.097 / 0.114 / 0.126, R2 without sky at rho
-    1/8 0.807 -> 0.838; at seed 0 the narrow widths keep the sky (rho 1/8 0.151 -> 0.132). Adds one
-    multiply-accumulate per pixel and active head channel, and 1.04-1.17x a training step."""
+    """The depth output reads the head's normalised features with both signs, relu(x) and relu(-x), each by its
+    own 1x1 weights, in place of the activation and one 1x1 convolution (False: DGNLNet's, the paper's): with
+    one sign a narrow width whose few output weights share a sign can only move its depth one way from the bias.
+    Adds one multiply-accumulate per pixel and active head channel."""
     distill: bool = False
-    """In-place distillation: narrower widths also learn from the full width's prediction. Quick with the
-    signed head, short budget (3 epochs of 3,000 images), AbsRel at rho 1 / 1/8, seeds 0 / 7: 0.137 / 0.183
-    and 0.128 / 0.184 without, 0.142 / 0.185 and 0.142 / 0.188 with (off). After 6 widest-only epochs of 14
-    (``full_width_share`` 0.45, seed 7, full budget) it wins back part of the narrow widths, rho 1 / 1/4 /
-    1/8 0.075 / 0.122 / 0.137 -> 0.076 / 0.120 / 0.130, still behind the recipe's 0.080 / 0.114 / 0.126."""
+    """In-place distillation: narrower widths also learn from the full width's prediction."""
     width_sampling: str = "all"
     """Which widths each optimizer step trains: ``all`` of ``rhos``, or ``sandwich`` (the largest, the
     smallest and one other drawn at random: the sandwich rule of universally slimmable networks)."""
     full_width_share: float = 0.0
-    """Share of ``epochs`` that train the widest width alone before every width trains (the
-    progressive shrinking of once-for-all networks: the narrow widths then start from a trained
-    network; 0: every width from the start). Rounded down, and at least one epoch is left for every
-    width (:meth:`full_width_epochs`). A widest-only epoch costs 0.35-0.45x an all-widths one. Quick, full
-    budget (docs/ablations.md: mde.full_width_share): 6 of 14 epochs (share 0.45, the minutes of 10 all-widths
-    epochs) move test AbsRel at rho 1 / 1/8 from 0.084 / 0.129 to 0.076 / 0.138 (means of seeds 7, 0,
-    1), but the unseen world's rho 1 stays at 0.084 (seed 7); 3 of 12 (0.25) at seed 7: 0.078 / 0.128.
-    Off for quick: the narrow widths, CADENCE's point, lose what rho 1 gains."""
+    """Share of ``epochs`` that train the widest width alone before every width trains (the progressive
+    shrinking of once-for-all networks; 0: every width from the start). Rounded down, and at least one epoch is
+    left for every width (:meth:`full_width_epochs`); a widest-only epoch costs 0.35-0.45x an all-widths one."""
     full_width_loss_weight: float = 1.0
-    """The widest width's loss counts this many times in each step's sum over the widths (1: every width
-    alike): the shared weights lean towards the widest width, which the narrow widths' losses otherwise
-    pull three ways. Unlike ``full_width_share`` every width still trains on every step. Quick, full
-    budget, 3.0 against 1 (seeds 7 / 0 / 1, 10,000 test images): rho 1 AbsRel 0.0825 / 0.084 / 0.085 ->
-    0.080 / 0.085 / 0.082, rho 1/8 0.109 / 0.109 / 0.118 -> 0.111 / 0.116 / 0.117, rho 1/8 delta < 1.25 at
-    seed 0 0.855 -> 0.849 (below the 0.85 target): a trade, not a gain; 1 for quick (docs/ablations.md)."""
+    """The widest width's loss counts this many times in each step's sum over the widths (1: every width alike);
+    unlike ``full_width_share`` every width still trains on every step."""
     bn_calibration_images: int = 1024
     """Before each validation, recompute every width's batch-norm statistics over this many
     training images (0: keep the running averages; perception.slim.calibrate_batch_norm). At rho
     1/8 the running averages lagged the weights: validation AbsRel 1.82, calibrated on 512 images 0.30."""
     memory_format: str = "auto"
-    """Tensor layout for training: ``channels_last`` (oneDNN's convolutions: 1.33x faster on an
-    AVX-512 CPU), ``contiguous`` (batch norm of few channels at full resolution is several times
-    cheaper: 1.1-1.33x faster per step on an AVX2 CPU), or ``auto``: channels-last where the CPU
-    has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures both)."""
+    """Tensor layout for training: ``channels_last`` (oneDNN's convolutions, faster with AVX-512),
+    ``contiguous`` (batch norm of few channels at full resolution is cheaper, faster on AVX2), or ``auto``:
+    channels-last where the CPU has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures
+    both)."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""
     val_images: int = 500
@@ -461,9 +410,8 @@ class NavConfig:
     distance_scale_per_m: float = 0.01
     """Weight of the distance to the target in the step reward, per metre (paper: 1)."""
     energy_scale_per_mj: float = 0.004
-    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1). At alpha 64
-    under the Jetson profile rho 1 (196 mJ) then costs 0.79 reward a step against the step penalty's 1; at 0.001 the
-    widths' price differences (0.04 a step between rho 1/2 and 1/8) were below what TD resolved."""
+    """Weight of the depth network's energy in the step reward, per millijoule (paper: 1). At alpha 64 under the
+    Jetson profile rho 1 (196 mJ) costs 0.79 reward a step at 0.004, against the step penalty's 1."""
     egocentric_bearing: bool = True
     """Bearing to the target relative to the heading (True) or in the world frame (the paper)."""
     absolute_pose_in_vec: bool = True
@@ -604,12 +552,10 @@ class DQNConfig:
     map_features: int = 128
     """Width of the linear layer after the map's conv layers."""
     q_head: Literal["joint", "factorised"] = "factorised"
-    """The Q head after the hidden layers: one output per (motion, width) pair (joint, the paper's)
-    or a state value plus a motion advantage plus a width advantage (factorised,
-    ``nav.dqn.FactorisedQHead``: the warm start's classifier then trains the motions alone and the
-    widths are learned by TD from the energy term; a dueling head where there is one width). On
-    quick, adaptive, seed 0: joint 39.3 % test success at 3.9 J per path, widths the classifier's
-    tie-breaks; factorised 45.8 % at 1.9 J, the best checkpoint from RL (docs/ablations.md)."""
+    """The Q head after the hidden layers: one output per (motion, width) pair (joint, the paper's) or a state
+    value plus a motion advantage plus a width advantage (factorised, ``nav.dqn.FactorisedQHead``: the warm
+    start's classifier then trains the motions alone and the widths are learned by TD from the energy term; a
+    dueling head where there is one width)."""
     depth_encoding: DepthEncoding = "linear"
     """What the CNN sees of the depth maps: metres / 255 (linear) or 1 / metres (inverse)."""
     checkpoint_steps: int = 50000

@@ -13,7 +13,7 @@ goes from pixels to 1/16 resolution in four single convolutions. ``signed_head``
 the head's normalised features with both signs, a 1x1 convolution of relu(x) plus one of relu(-x), in
 place of the activation and one 1x1 convolution: with one sign a narrow width whose few output weights
 share a sign can only move its depth one way from the bias, and is trapped where its features die
-(SIGNED_HEAD_WHY). At width rho every hidden layer keeps its first ceil(rho * C) channels; the RGB input
+(docs/ablations.md). At width rho every hidden layer keeps its first ceil(rho * C) channels; the RGB input
 and the depth output keep theirs.
 A static network is the same class with rhos = (1,). Width 0 never runs the network: see :func:`predict_depth`.
 
@@ -23,7 +23,7 @@ more work than a static network of size alpha * rho, and so does the image skip 
 :func:`priced_size` gives the size of DGNLNet's static network of equal multiply-accumulates, the size
 an energy profile prices it at. ``deep_min_channels`` (not the paper's) is a second, higher floor for
 the hidden layers at 1/4 resolution and below (DEEP_LEVEL), where a channel costs 1/16 to 1/256 of one
-at full resolution: capacity for the narrow widths where it is cheap (DEEP_FLOOR_WHY).
+at full resolution: capacity for the narrow widths where it is cheap (docs/ablations.md).
 """
 
 from __future__ import annotations
@@ -55,23 +55,9 @@ RESIDUAL_STAGES = (1, 2, 3)
 1/4, 1/8 and 1/16 resolution, where a 3x3 convolution of the stage's width costs 1.5 M
 multiply-accumulates at quick's alpha 64 (at 1/2 resolution an 8-channel one is slow per
 multiply-accumulate on a CPU; config.MDEConfig.encoder_residuals has the measurements)."""
-SIGNED_HEAD_WHY = """Measured trap (quick, seed 0, 3 epochs of 3,000 images, unsigned head): at rho 1/2, 1/4, 1/8
-every sky pixel at 172.6 m, the output bias alone; delta < 1.25 0.39-0.42. Inside (the same init with a
-per-width output offset, which stopped at 200 m): the full width had put the sky into head channels 6 and
-7, outside the first four the narrow widths keep, whose output weights were all negative and which were
-below zero, so dead after the ReLU, on 98 % of the sky pixels: no gradient reached them. Signed, seed 0
-escapes in the short budget and at the full budget never loses the sky (docs/ablations.md: mde.signed_head)."""
 DEEP_LEVEL = 2
 """The first resolution level (0: full, k: 1/2^k) that ``deep_min_channels`` floors: 1/4, 1/8 and
 1/16 resolution, quick's padded 20 x 32, 10 x 16 and 5 x 8 maps."""
-DEEP_FLOOR_WHY = """Where a narrow width loses its accuracy (the quick model of floor 4 alone, 10,000 test images,
-AbsRel at rho 1/2 / 1/4 / 1/8): all three keep 4 channels at full and 1/2 resolution and differ only
-at 1/4, 1/8 and 1/16 (8, 16, 32 / 4, 8, 16 / 4, 4, 8 channels): 0.097 / 0.114 / 0.126. Those layers
-are 15 % of rho 1/8's multiply-accumulates and little of a training step's time, which the layers at
-full and 1/2 resolution dominate: a floor of 8 there (rho 1/4 and 1/8 at 8, 8, 16 and 8, 8, 8) adds
-0.8-1.0 M multiply-accumulates (4.47 -> 5.43 M at rho 1/8, priced size 28.0 -> 31.1) and no measurable
-time to a training step (203.5 against 202.0 ms, median of 8 interleaved rounds). Three seeds at the
-full budget: rho 1/8 AbsRel 0.129 -> 0.113, delta 0.832 -> 0.857; rho 1 0.084 either way (docs/ablations.md)."""
 RELU_MIN_CHANNELS = 4
 """``auto`` picks ReLU only where every hidden layer keeps at least this many channels at every width:
 narrower ReLU layers die (config.MDEConfig.activation has the measurements)."""

@@ -285,7 +285,7 @@ def test_a_signed_head_moves_a_narrow_width_both_ways_where_an_unsigned_one_is_s
     assert missing == ["out_negative.conv.weight", "out_negative.conv.bias"]  # the only new weights
     x = _rgb(h=72, w=128)
     seen = {}
-    with torch.no_grad():  # the measured trap (SIGNED_HEAD_WHY): every head feature of rho 1/8 below zero
+    with torch.no_grad():  # the measured trap (docs/ablations.md): every head feature of rho 1/8 below zero
         for net in (plain, signed):
             net.eval().set_width(0.125)
             hook = net.head_bn.register_forward_hook(lambda m, i, o: seen.__setitem__("in", i[0]))
