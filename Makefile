@@ -85,7 +85,7 @@ bench: $(STAMP)
 	$(PY) -m cadence_bullet.bench render
 	$(PY) -m cadence_bullet.bench cache
 	$(PY) -m cadence_bullet.bench moves
-	$(PY) -m cadence_bullet.bench mde
+	$(PY) -m cadence_bullet.bench network
 	$(PY) -m cadence_bullet.bench env
 	$(PY) -m cadence_bullet.bench smoke
 	$(PY) -m cadence_bullet.bench cluster

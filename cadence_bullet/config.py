@@ -338,7 +338,7 @@ class MDEConfig:
     memory_format: str = "auto"
     """Tensor layout for training: ``channels_last`` (oneDNN's convolutions, faster with AVX-512),
     ``contiguous`` (batch norm of few channels at full resolution is cheaper, faster on AVX2), or ``auto``:
-    channels-last where the CPU has AVX-512, else contiguous (``python -m cadence_bullet.bench mde`` measures
+    channels-last where the CPU has AVX-512, else contiguous (``python -m cadence_bullet.bench network`` measures
     both)."""
     max_train_images: int = 0
     """Train on at most this many images per epoch (0: all of the train split)."""

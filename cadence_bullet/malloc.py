@@ -2,7 +2,7 @@
 large activation buffers every step; glibc hands each one above its mmap threshold back to the
 kernel and faults it in again, page by page, on the next step. On the quick depth network that was
 a third of the CPU time in the kernel (1.5 M page faults in 15 s) and training ran 1.2-1.4x slower
-(``python -m cadence_bullet.bench mde`` measures it).
+(``python -m cadence_bullet.bench network`` measures it).
 """
 
 from __future__ import annotations

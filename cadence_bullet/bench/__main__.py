@@ -1,4 +1,4 @@
-"""python -m cadence_bullet.bench {world,render,cache,moves,mde,env,smoke,cluster} [--json] [--record DIR]
+"""python -m cadence_bullet.bench {world,render,cache,moves,network,env,smoke,cluster} [--json] [--record DIR]
 (env: [--no-policy])"""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ def main(argv: list[str] | None = None) -> int:
                         ("render", "RGB+depth views per second vs a naive one-body-per-object scene"),
                         ("cache", "observation cache build, lookups, A* paths, sizes"),
                         ("moves", "live/cache move agreement on quick worlds of three seeds"),
-                        ("mde", "depth-network latency per width, slimming overhead, training rate"),
+                        ("network", "depth-network latency per width, slimming overhead, training rate"),
                         ("env", "cached navigation env steps/s and double-DQN training steps/s"),
                         ("smoke", "the paper preset's smoke study from nothing against its 10 minutes, and the "
                                   "whole study's extrapolated cost"),
@@ -40,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         from cadence_bullet.bench.cache import run
     elif args.what == "moves":
         from cadence_bullet.bench.moves import run
-    elif args.what == "mde":
-        from cadence_bullet.bench.mde import run
+    elif args.what == "network":
+        from cadence_bullet.bench.network import run
     elif args.what == "smoke":
         from cadence_bullet.bench.smoke import run
     elif args.what == "cluster":

@@ -66,7 +66,7 @@ TARGETS: tuple[Target, ...] = (
            True, "x"),
     Target("moves", "live drone moves the cache's grid move (worst world)", _key("live_cache_move_agreement"), 1.0,
            True, "share"),
-    Target("mde", "slimmed network against the static one of its width (worst)", _key("slim_overhead_max"), 1.3,
+    Target("network", "slimmed network against the static one of its width (worst)", _key("slim_overhead_max"), 1.3,
            False, "x"),
     Target("env", "cached env, random policy", _key("env_steps_per_s"), 20_000, True, "steps/s"),
     Target("env", "double-DQN training, the quick defaults", _key("train_env_steps_per_s"), 2_000, True,

@@ -90,7 +90,7 @@ READOUT_MAX_INPUTS = 8
 """A 1x1 convolution to one output channel from at most this many inputs runs as an elementwise
 weighted sum: forward and backward at quick's training batch (16 x C x 72 x 128), oneDNN's convolution
 to one channel took 16.8 ms at C = 4 and 3.4 ms at C = 8 against 1.3 and 2.1 ms summed (``python -m
-cadence_bullet.bench mde``, ``head_speedup``); more inputs (the paper shape's wider heads) were not
+cadence_bullet.bench network``, ``head_speedup``); more inputs (the paper shape's wider heads) were not
 measured and keep the convolution."""
 
 

@@ -107,7 +107,7 @@ def train_step(net: SlimmableDepthNet, opt: torch.optim.Optimizer, rgb: torch.Te
     also learns the widest one's prediction (in-place distillation). With ``share_stem`` (and more than
     one width) the convolutions of the image itself run once for all widths
     (SlimmableDepthNet.shared_stem: the same sums to float rounding, 1.04-1.05x a quick step,
-    ``python -m cadence_bullet.bench mde``).
+    ``python -m cadence_bullet.bench network``).
 
     Args:
         rgb: (N, 3, H, W) uint8 or float in [0, 255]; depth: (N, 1, H, W) metres.
