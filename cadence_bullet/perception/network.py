@@ -77,7 +77,7 @@ class NetworkSpec:
     """The shape of a slimmable depth network: what its weights' layout and its price depend on.
 
     The network (:class:`SlimmableDepthNet`), a model folder's config.json (``network``), the energy
-    pricing (:meth:`priced_size`) and the benchmarks read it; a new switch is one field here and its
+    pricing (:meth:`priced_size_at`) and the benchmarks read it; a new switch is one field here and its
     use in the network (and in :func:`macs` where it changes the work). The defaults are DGNLNet's,
     the paper's network: a config.json written before a switch existed, which leaves it out, means
     its default. The fields are :class:`SlimmableDepthNet`'s arguments (its docstring says what
