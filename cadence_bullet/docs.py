@@ -132,10 +132,10 @@ def navigator_headline() -> str:
     +- sd over the seeds, the minutes per policy, and the baselines on the same paths."""
     import numpy as np
 
-    from cadence_bullet.analysis.results import load_results
+    from cadence_bullet.analysis.results import load_results, world_order
 
     study, runs, _ = load_results(REPO / NAVIGATOR)
-    worlds = sorted({w for r in runs for w in r["summary"].get("success_per_world", {})})
+    worlds = sorted({w for r in runs for w in r["summary"].get("success_per_world", {})}, key=world_order)
     n_paths = runs[0]["summary"]["paths"]
 
     def spread(values: list[float]) -> str:

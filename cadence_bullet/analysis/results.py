@@ -32,6 +32,12 @@ SCHEMA = 1
 """The layout version of every results file (``schema``)."""
 
 
+def world_order(name: str) -> tuple:
+    """Sort key of a world name: PRESET-SEED by preset, then by seed as a number (quick-7 before quick-10)."""
+    preset, _, seed = name.rpartition("-")
+    return (preset, int(seed)) if seed.isdigit() else (name, -1)
+
+
 def _bits(solved: list[bool]) -> str:
     """[bool] -> hex digits, path 0 the first digit's highest bit."""
     padded = list(solved) + [False] * (-len(solved) % 4)
@@ -147,7 +153,8 @@ def results_tables(folder: str | Path) -> dict:
     for r in runs + [{"name": "", "policy": name, "seed": "", "summary": s, "minutes": {}}
                      for name, s in study["baselines"].items()]:
         s = r["summary"]
-        worlds = ", ".join(f"{w} {100 * v:.1f}" for w, v in sorted(s.get("success_per_world", {}).items()))
+        worlds = ", ".join(f"{w} {100 * v:.1f}" for w, v in sorted(s.get("success_per_world", {}).items(),
+                                                                          key=lambda kv: world_order(kv[0])))
         by_level = sorted(s["success_per_level"].items(), key=lambda kv: int(kv[0]))
         levels = " / ".join(f"{100 * v:.0f}" for _, v in by_level)
         lines.append(f"| {r['name']} | {r['policy']} | {r['seed']} | {100 * s['success_rate']:.1f} % | {worlds} | "
