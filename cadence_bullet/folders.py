@@ -20,9 +20,12 @@ OneOrMore = str | Path | Sequence[str | Path]
 the env, the trainer and a run's config.json take (one world: a folder; several: a list)."""
 
 
-def as_list(folders: OneOrMore) -> list[Path]:
-    """``folders`` as a list of Paths, one a world."""
-    return [Path(folders)] if isinstance(folders, (str, Path)) else [Path(f) for f in folders]
+def as_list(folders: OneOrMore | None) -> list[Path | None]:
+    """``folders`` as a list, one a world, each a Path; None (for the whole, or for a world) stays None:
+    a world the env opens no cache folder for (the live backend, or backends passed in)."""
+    if folders is None or isinstance(folders, (str, Path)):
+        folders = [folders]
+    return [None if f is None else Path(f) for f in folders]
 
 
 

@@ -140,8 +140,7 @@ class CadenceNavEnv(gym.Env):
         if mode not in MODES:
             raise ConfigError(f"mode {mode!r} is not one of {', '.join(MODES)}")
         self.cfg, self.nav, self.mode, self.split = cfg, cfg.nav, mode, split
-        # no cache: the live backend alone, one world
-        caches, paths_dirs = [None] if cache_dir is None else as_list(cache_dir), as_list(paths_dir)
+        caches, paths_dirs = as_list(cache_dir), as_list(paths_dir)
         if len(caches) != len(paths_dirs):
             raise ConfigError(f"{len(caches)} caches for {len(paths_dirs)} path sets: give one of each per world")
         backends = open_backends(caches, len(paths_dirs), cfg, mode == "ground_truth", model, backend, world_dir,
