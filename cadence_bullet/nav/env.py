@@ -31,8 +31,9 @@ Reward (``nav.reward``): +goal_reward at the goal (2D distance <= goal radius, t
 -timeout_penalty when the time limit ceil(k x A* length) is hit (truncates); otherwise -d x
 distance_scale - E(rho) x energy_scale - step_penalty, with E from the configured energy profile for
 the width that the action chose (the width of the next perception, the paper's G(t+1)). With
-``nav.shaping_per_action`` > 0, training episodes add potential-based shaping (validation and test
-see the plain reward). Collisions are avoided by the motion model and never end an episode.
+``nav.shaping_per_action`` > 0, the training envs' training episodes add potential-based shaping
+(``nav.reward.TrainingShaping``; validation and test see the plain reward). Collisions are avoided by
+the motion model and never end an episode.
 
 The parts: ``nav.backends`` (motion and depth), ``nav.worlds`` (each world's path sets, lookups
 and experts), ``nav.observation`` (the vector and the space), ``nav.reward``; the env keeps the
@@ -294,8 +295,10 @@ class CadenceNavEnv(gym.Env):
             self.n_motion, bool)
         return np.tile(motions, len(self.rhos) if self.mode == "adaptive" else 1)
 
-    def _potential(self, e: Episode) -> float:
-        """The shaping potential of the drone's state (:func:`cadence_bullet.nav.reward.potential`)."""
+    def potential(self) -> float:
+        """The shaping potential of the drone's state in the current episode
+        (:func:`cadence_bullet.nav.reward.potential`)."""
+        e = self.episode
         return reward.potential(self.nav, self._cost_to_go(e), int(self.motion.state_index(e.ix, e.iy, e.heading)))
 
     def _cost_to_go(self, e: Episode) -> np.ndarray:
@@ -338,9 +341,6 @@ class CadenceNavEnv(gym.Env):
         e = self.episode
         motion, rho = self.decode(action)
         start = (e.ix, e.iy)
-        shaped = self.nav.shaping_per_action > 0 and e.split == "train"
-        if shaped:
-            potential_before = self._potential(e)
         heading = e.heading
         e.ix, e.iy, e.heading, stopped = self.backend.move(e.ix, e.iy, e.heading, motion)
         if stopped is not None and e.map is not None and self.nav.map_bumps:
@@ -357,8 +357,6 @@ class CadenceNavEnv(gym.Env):
         terminated = bool(in_goal_disk(dx, dy, self.cfg.paths.goal_radius_m))
         truncated = not terminated and e.steps >= e.max_steps
         r, reason = reward.step_reward(self.nav, math.hypot(dx, dy), energy, terminated, truncated)
-        if shaped:
-            r += reward.shaping(self.cfg.dqn.gamma, potential_before, self._potential(e), terminated)
         info = self._info(rho, energy, latency, acquired, stopped is not None, reason)
         return self._obs(), float(r), bool(terminated), bool(truncated), info
 
@@ -407,13 +405,19 @@ def training_envs(cache_dir: OneOrMore, paths_dir: OneOrMore, cfg: Preset, mode:
     """``cfg.dqn.n_envs`` cache envs in one process (SB3's DummyVecEnv), sharing one backend (the
     policy-resolution maps are built once, not once per env). Env 0 is seeded with ``seed`` (it is the
     one the warm start flies), env k's curriculum sampler with ``seeds.derive(seed, "training env",
-    k)`` (SB3 reseeds env k with its seed + k when it seeds the model)."""
-    first = CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=model)
+    k)`` (SB3 reseeds env k with its seed + k when it seeds the model). With ``nav.shaping_per_action``
+    > 0 each is wrapped in ``reward.TrainingShaping``."""
+
+    def shaped(env: CadenceNavEnv):
+        return reward.TrainingShaping(env, cfg.dqn.gamma) if cfg.nav.shaping_per_action > 0 else env
+
+    first = shaped(CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho, seed=seed, model=model))
 
     def make(k: int):
         if k == 0:
             return lambda: first
-        return lambda: CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
-                                     seed=seeds.derive(seed, "training env", k), model=model, backend=first.backends)
+        return lambda: shaped(CadenceNavEnv(cache_dir, paths_dir, cfg, mode=mode, static_rho=static_rho,
+                                            seed=seeds.derive(seed, "training env", k), model=model,
+                                            backend=first.backends))
 
     return DummyVecEnv([make(k) for k in range(cfg.dqn.n_envs)])

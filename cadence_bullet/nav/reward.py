@@ -5,11 +5,13 @@ otherwise -d x distance_scale - E(rho) x energy_scale - step_penalty, d the 2D d
 target (metres), E the energy (mJ) of the width the action chose. The shaping, with
 ``nav.shaping_per_action`` > 0 and on training episodes only, adds gamma Phi(s') - Phi(s) with
 Phi = -shaping_per_action x the planner's actions to the goal, and Phi = 0 at the goal: potential-
-based, so it leaves the optimal policy unchanged (Ng, Harada and Russell 1999).
+based, so it leaves the optimal policy unchanged (Ng, Harada and Russell 1999). It is a wrapper,
+:class:`TrainingShaping`, that ``nav.env.training_envs`` puts around the training envs only.
 """
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 
 from cadence_bullet.config import NavConfig
@@ -37,3 +39,29 @@ def potential(nav: NavConfig, cost_to_go: np.ndarray, state: int) -> float:
 def shaping(gamma: float, potential_before: float, potential_after: float, terminated: bool) -> float:
     """F = gamma Phi(s') - Phi(s), with Phi(s') = 0 where s' is the goal."""
     return gamma * (0.0 if terminated else potential_after) - potential_before
+
+
+class TrainingShaping(gym.Wrapper):
+    """A CadenceNavEnv whose training episodes' rewards add :func:`shaping` (``nav.shaping_per_action``,
+    the trainer's ``dqn.gamma``); validation and test episodes keep the paper's reward.
+
+    Its readers (the warm start, the trainer) read the env's state through it: every attribute
+    it does not have is the env's."""
+
+    def __init__(self, env, gamma: float):
+        super().__init__(env)
+        self.gamma = gamma
+
+    def __getattr__(self, name: str):
+        if name.startswith("_") or name == "env":  # not forwarded: gymnasium's own, and during __init__
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    def step(self, action):
+        env = self.env.unwrapped
+        shaped = env.episode.split == "train"
+        before = env.potential() if shaped else 0.0
+        obs, r, terminated, truncated, info = self.env.step(action)
+        if shaped:
+            r = float(r + shaping(self.gamma, before, env.potential(), terminated))
+        return obs, r, terminated, truncated, info

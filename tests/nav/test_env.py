@@ -281,16 +281,23 @@ def test_failures_that_repeat_a_blocked_move_are_counted(nav_data):
 
 
 def test_shaping_adds_the_potential_difference_in_training_only(nav_data):
-    """nav.shaping_per_action: on an A* replay of a training path every step brings the goal one
-    action nearer, so the shaped reward exceeds the plain one by k (c - gamma (c - 1)) with c the
-    actions left, k at the goal step; validation and test rewards stay the paper's."""
+    """nav.shaping_per_action, reward.TrainingShaping around the training envs: on an A* replay of
+    a training path every step brings the goal one action nearer, so the shaped reward exceeds the
+    plain one by k (c - gamma (c - 1)) with c the actions left, k at the goal step; validation and
+    test rewards stay the paper's."""
     from cadence_bullet.config import apply_overrides
 
     cache, paths, cfg = nav_data
     k = 0.5
     shaped_cfg = apply_overrides(cfg, {"nav": {"shaping_per_action": k}})
     plain = CadenceNavEnv(cache, paths, cfg, mode="static")
-    shaped = CadenceNavEnv(cache, paths, shaped_cfg, mode="static")
+    from cadence_bullet.nav.env import training_envs
+    from cadence_bullet.nav.reward import TrainingShaping
+
+    unwrapped = CadenceNavEnv(cache, paths, shaped_cfg, mode="static")
+    shaped = TrainingShaping(unwrapped, cfg.dqn.gamma)
+    assert isinstance(training_envs(cache, paths, shaped_cfg, mode="static").envs[0], TrainingShaping)
+    assert not isinstance(training_envs(cache, paths, cfg, mode="static").envs[0], TrainingShaping)
     train = PathSet.load(paths / "train.npz")
     i = int(np.argmax(train.length))
     for env in (plain, shaped):
@@ -306,6 +313,10 @@ def test_shaping_adds_the_potential_difference_in_training_only(nav_data):
     for env in (plain, shaped):
         env.reset(options={"split": "val", "index": 0})
     assert [plain.step(0)[1] for _ in range(3)] == [shaped.step(0)[1] for _ in range(3)]
+    unwrapped.reset(options={"split": "train", "index": i})  # the env alone: the paper's reward
+    plain.reset(options={"split": "train", "index": i})
+    assert unwrapped.step(int(train.actions_of(i)[0]))[1] == plain.step(int(train.actions_of(i)[0]))[1]
+    assert shaped.paths is unwrapped.paths  # the warm start reads the env's state through the wrapper
 
 
 def test_a_floored_width_is_priced_at_the_static_size_of_equal_work(env, nav_data):
