@@ -30,6 +30,13 @@ def test_a_foreign_file_is_refused_before_the_benchmark_runs(tmp_path, capsys):
     assert json.loads((tmp_path / "world.json").read_text()) == {"mine": 1}
 
 
+def test_a_record_folder_that_cannot_be_made_is_one_error_line(tmp_path, capsys):
+    (tmp_path / "file").write_text("not a folder")
+    assert bench_main(["world", "--record", str(tmp_path / "file")]) == 2  # refused before the benchmark runs
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "file" in err
+
+
 def test_targets_judge_their_direction():
     paper_world = next(t for t in TARGETS if t.bench == "world" and "generated" in t.what)
     assert paper_world.met({"generate_s_paper": 59.0}) and not paper_world.met({"generate_s_paper": 61.0})

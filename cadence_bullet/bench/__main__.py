@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
 
             command = ["python", "-m", "cadence_bullet.bench", *(sys.argv[1:] if argv is None else argv)]
             write_record(args.record, args.what, result, time.perf_counter() - started, command)
-    except CadenceError as e:
+    except (CadenceError, OSError) as e:  # OSError: the record's folder or file cannot be written
         print(f"error: {e}", file=sys.stderr)
         return 2
     if args.json:

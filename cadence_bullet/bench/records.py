@@ -94,7 +94,8 @@ def _cpu() -> str:
 
 def record_path(folder: str | Path, bench: str) -> Path:
     """``folder``/``bench``.json, refused (before the benchmark runs) where that file exists and is
-    not a record of the same benchmark."""
+    not a record of the same benchmark; the folder is made here (OSError where it cannot be)."""
+    Path(folder).mkdir(parents=True, exist_ok=True)
     path = Path(folder) / f"{bench}.json"
     if path.exists():
         try:
