@@ -43,6 +43,7 @@ Backend = Literal["cache", "live"]
 BACKENDS = get_args(Backend)
 """Where the env's observations come from: the observation cache, or PyBullet and the network live."""
 MapOccupancy = Literal["sticky", "evidence"]
+ValidationSelect = Literal["success", "return", "by_mode"]
 
 DepthEncoding = Literal["linear", "inverse"]
 DEPTH_ENCODINGS = get_args(DepthEncoding)
@@ -609,15 +610,25 @@ class ValidationConfig:
     """Validation paths evaluated each time."""
     patience: int = 8
     """Validations without improvement before stopping."""
-    select: Literal["success", "return"] = "return"
+    select: ValidationSelect = "return"
     """What the best model maximises on the validation paths: the success rate (the paper's
     accuracy), or the mean return, the RL's own objective, which also prices the widths' energy
-    (success alone kept an adaptive warm start whose untrained widths all tie at rho 1)."""
+    (success alone kept an adaptive warm start whose untrained widths all tie at rho 1); 'by_mode':
+    the success rate where the width is fixed (ground truth, static), the return where the policy
+    chooses it (adaptive), :func:`validation_select`."""
 
     def __post_init__(self) -> None:
         _check(self.val_every_episodes > 0 and self.val_paths > 0 and self.patience > 0,
                "validation counts must be > 0")
-        _check(self.select in ("success", "return"), f"validation.select {self.select!r} is not success or return")
+        _check(self.select in get_args(ValidationSelect),
+               f"validation.select {self.select!r} is not success, return or by_mode")
+
+
+def validation_select(select: str, mode: str) -> str:
+    """What ``validation.select`` maximises for a policy of ``mode``: 'success' or 'return'."""
+    if select != "by_mode":
+        return select
+    return "return" if mode == "adaptive" else "success"
 
 
 @dataclass(frozen=True)
@@ -785,8 +796,15 @@ PRESETS: dict[str, Preset] = {
         # three training worlds: ground truth +7.6 points on quick-7's hold-out paths and +6.5 on an
         # unseen world over one world's policies; with the values calibrated, adaptive RL gains +10.6
         # points over its warm start (3 seeds each, docs/ablations.md)
-        nav=NavConfig(world_seeds=(7, 9, 10)),
-        warm_start=WarmStartConfig(calibrate_values=True),
+        # the navigator with memory (docs/ablations.md, map-route.yaml): the perceived map with the
+        # route planned on it in the observation, the blocked moves masked, the route as the warm
+        # start's teacher; the evidence map, which the network's estimates need
+        nav=NavConfig(world_seeds=(7, 9, 10), map_in_obs=True, mask_blocked_moves=True, map_range_sensor=True,
+                      map_plan_in_obs=True, map_occupancy="evidence"),
+        dqn=DQNConfig(total_timesteps=100_000, learning_rate=1e-4),
+        validation=ValidationConfig(val_paths=1000, select="by_mode"),
+        warm_start=WarmStartConfig(calibrate_values=True, expert="route", demo_paths=1500, dagger_rounds=2,
+                                   dagger_paths=1000),
     ),
     "paper": Preset(
         name="paper",

@@ -1,6 +1,6 @@
 import pytest
 
-from cadence_bullet.config import PRESETS, apply_overrides, get_preset, load_config
+from cadence_bullet.config import PRESETS, ValidationConfig, apply_overrides, get_preset, load_config, validation_select
 from cadence_bullet.errors import ConfigError
 
 
@@ -91,3 +91,21 @@ def test_replay_ratio_of_the_training_set_ups():
     assert get_preset("quick").dqn.replay_ratio == 256 / (4 * 16) == 4
     paper = get_preset("paper").dqn
     assert paper.replay_ratio == 8 and paper.n_envs == 1 and paper.cnn_channels == (32, 64, 64)
+
+
+def test_validation_select_by_mode_follows_who_chooses_the_width():
+    """'by_mode' selects by success where the width is fixed and by return (which prices the
+    widths' energy) where the policy chooses it; the other values are what they say."""
+    assert [validation_select("by_mode", m) for m in ("ground_truth", "static", "adaptive")] == \
+        ["success", "success", "return"]
+    assert validation_select("success", "adaptive") == "success" and validation_select("return", "static") == "return"
+    with pytest.raises(ConfigError, match="validation.select 'best'"):
+        ValidationConfig(select="best")
+
+
+def test_quick_navigates_with_the_perceived_map_and_the_paper_keeps_its_observation():
+    quick, paper = get_preset("quick"), get_preset("paper")
+    assert quick.nav.map_in_obs and quick.nav.map_plan_in_obs and quick.nav.mask_blocked_moves
+    assert quick.warm_start.expert == "route" and quick.nav.map_occupancy == "evidence"
+    assert not (paper.nav.map_in_obs or paper.nav.map_plan_in_obs or paper.nav.mask_blocked_moves)
+    assert paper.warm_start.demo_paths == 0

@@ -60,7 +60,7 @@ class ValidationCallback(EventCallback):
         super().__init__(self.stopper, verbose)
         self.eval_env, self.out = eval_env, Path(out)
         self.every, self.n_paths, self.patience = every_episodes, n_paths, patience
-        self.key = SELECT_KEYS[select]
+        self.select, self.key = select, SELECT_KEYS[select]
         self.episodes = 0
         self.best = -float("inf")
         self.bad = 0

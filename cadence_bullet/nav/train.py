@@ -32,7 +32,7 @@ from pathlib import Path
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from cadence_bullet import seeds
-from cadence_bullet.config import Preset
+from cadence_bullet.config import Preset, validation_select
 from cadence_bullet.data.curriculum import CurriculumSampler
 from cadence_bullet.errors import CadenceError
 from cadence_bullet.folders import OneOrMore
@@ -121,7 +121,8 @@ def train_policy(cache_dir: OneOrMore, paths_dir: OneOrMore, out: str | Path, cf
                                  success_threshold=c.level_up_success or None, success_window=c.level_up_window,
                                  seed=seed)
     v = cfg.validation
-    validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience, select=v.select)
+    validation = ValidationCallback(eval_env, out, v.val_every_episodes, v.val_paths, v.patience,
+                                    select=validation_select(v.select, mode))
     stopped = False
     checkpoints.remove_unnamed(out)  # a killed save's files
     state = checkpoints.read_state(out)
@@ -178,4 +179,4 @@ def train_policy(cache_dir: OneOrMore, paths_dir: OneOrMore, out: str | Path, cf
     atomic_write_json(out / "timing.json", timing)
     atomic_write_json(out / "test.json", {"summary": test_summary, "paths": records})
     return {"timesteps": model.num_timesteps, "validations": len(validation.history),
-            "best_val_score": validation.best, "selected_by": cfg.validation.select, "test": test_summary}
+            "best_val_score": validation.best, "selected_by": validation.select, "test": test_summary}
