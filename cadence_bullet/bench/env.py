@@ -88,9 +88,12 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     if not (cache / "manifest.json").is_file() or not (paths / "manifest.json").is_file():
         raise DatasetError(f"{cache} or {paths} missing: run `make demo` first")
     out = {}
-    with_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True))
-    without_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=False))
+    # the quick defaults (the map and its route) and two lighter observations: the map without its
+    # route, and neither (the memoryless vector and depth stack)
     with_route = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True, map_plan_in_obs=True))
+    with_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True, map_plan_in_obs=False))
+    without_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=False, map_plan_in_obs=False,
+                                                                   map_range_sensor=False))
     for mode in ("adaptive", "ground_truth"):
         env = CadenceNavEnv(cache, paths, without_map, mode=mode, seed=0)
         # the warm-up builds every chunk's policy-resolution maps once
@@ -109,12 +112,13 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
                          ("_map", with_map, cfg.dqn), ("_route", with_route, cfg.dqn)):
         steps_per_s, model = _train_steps_per_s(c, d, cache, paths)
         out[f"train_env_steps_per_s{suffix}"], out[f"replay_ratio{suffix}"] = steps_per_s, d.replay_ratio
-        if c.nav.map_in_obs == cfg.nav.map_in_obs and d is cfg.dqn:  # the quick defaults
+        if c.nav == cfg.nav and d is cfg.dqn:  # the quick defaults
             out["train_env_steps_per_s"], out["replay_ratio"], default_model = steps_per_s, d.replay_ratio, model
     model = default_model
     out["train_map_cost"] = round(out["train_env_steps_per_s_no_map"] / out["train_env_steps_per_s_map"], 2)
     out["train_route_cost"] = round(out["train_env_steps_per_s_no_map"] / out["train_env_steps_per_s_route"], 2)
-    out["train_speedup"] = round(out["train_env_steps_per_s"] / out["train_env_steps_per_s_baseline"], 2)
+    # the training set-up's own speed-up: the same observation, the baseline's DQN against the defaults'
+    out["train_speedup"] = round(out["train_env_steps_per_s_no_map"] / out["train_env_steps_per_s_baseline"], 2)
     # evaluation: 200 test paths one at a time, then 64 at a time (one forward pass per step)
     from cadence_bullet.nav.evaluate import evaluate_policy
 
@@ -127,7 +131,7 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     out["eval_paths_per_s"] = out["eval_paths_per_s_batch64"]
     out["eval_batched_same_actions"] = float(np.mean([a["actions"] == b["actions"]
                                                       for a, b in zip(timed[1][1], timed[64][1], strict=True)]))
-    log(f"cached env, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
+    log(f"cached env without the map, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
         f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
     log(f"with the perceived map in the observation: {out['env_steps_per_s_adaptive_map']:.0f} steps/s adaptive, "
@@ -138,11 +142,11 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
         f"steps/s; the cache is {out['env_steps_per_s'] / out['live_env_steps_per_s']:.0f}x faster")
     log(f"double DQN training: {out['train_env_steps_per_s_baseline']:.0f} env steps/s with one env, batch 32 "
         f"every 4 steps, NatureCNN (replay ratio {out['replay_ratio_baseline']:g}); "
-        f"{out['train_env_steps_per_s']:.0f} with the quick defaults (replay ratio {out['replay_ratio']:g}): "
-        f"{out['train_speedup']:.2f}x (target 2,000 steps/s and 5x); the quick defaults without the map "
-        f"{out['train_env_steps_per_s_no_map']:.0f}, with it {out['train_env_steps_per_s_map']:.0f} "
+        f"{out['train_env_steps_per_s_no_map']:.0f} with the quick defaults' DQN without the map: "
+        f"{out['train_speedup']:.2f}x (target 5x); with the map {out['train_env_steps_per_s_map']:.0f} "
         f"({out['train_map_cost']:.2f}x the time a step), with the map and its route "
-        f"{out['train_env_steps_per_s_route']:.0f} ({out['train_route_cost']:.2f}x)")
+        f"{out['train_env_steps_per_s_route']:.0f} ({out['train_route_cost']:.2f}x; the quick defaults; "
+        "target 2,000 steps/s)")
     log(f"evaluation, 200 test paths: {out['eval_paths_per_s_batch1']:.1f} paths/s one at a time, "
         f"{out['eval_paths_per_s']:.1f} batched ({out['eval_paths_per_s'] / out['eval_paths_per_s_batch1']:.1f}x; "
         f"same actions on {out['eval_batched_same_actions']:.1%} of the paths; target 50 paths/s)")

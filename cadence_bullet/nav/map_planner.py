@@ -108,9 +108,11 @@ class PerceivedRoute:
     map: the last free cell of its run before an occupied one. It reads only the episode's map and
     the drone's motion rules, never the world's occupancy.
 
-    D is computed again only where the map has changed in a way that can change the answer: a
-    newly occupied cell nearer the goal than the drone (D below D(here): every cell of a route from
-    here, and of the route from a better move's end, lies there), or a newly free cell.
+    D is kept exact as the map changes, and searched again only where a change moves a distance
+    other than the changed cell's own: a newly blocked cell whose children (its neighbours one step
+    farther from the goal) do not all have another neighbour one step nearer, a blocked goal cell,
+    or a newly free cell next to a cell that it brings more than one step nearer
+    (:meth:`_update`); otherwise only the changed cells' own D change.
 
     Args:
         perceived: the episode's map.
@@ -141,33 +143,62 @@ class PerceivedRoute:
         return ((self.map.world_state() == OCCUPIED) & ~visited).reshape(-1)
 
     def _replan(self, blocked: np.ndarray) -> None:
-        from scipy.sparse import csr_matrix
         from scipy.sparse.csgraph import dijkstra
 
-        n2 = blocked.size
-        keep = ~blocked[self._src] & ~blocked[self._dst]
-        src, dst = self._src[keep], self._dst[keep]  # sorted by src: a CSR's layout as it is
-        indptr = np.zeros(n2 + 1, np.int64)
-        np.cumsum(np.bincount(src, minlength=n2), out=indptr[1:])
-        graph = csr_matrix((np.ones(len(dst), np.float32), dst, indptr), shape=(n2, n2))
+        graph = _grid_graph(self.map.geometry.n)
+        # a step into or out of a blocked cell costs more than any route: past the search's limit
+        graph.data[:] = np.where(blocked[self._src] | blocked[self._dst], _NO_STEP, 1.0)
         goal = self._goal[~blocked[self._goal]]
-        self._dist = (dijkstra(graph, directed=True, indices=goal, min_only=True, unweighted=True)
-                      if len(goal) else np.full(n2, np.inf))
+        self._dist = (dijkstra(graph, directed=True, indices=goal, min_only=True, limit=_NO_STEP / 2)
+                      if len(goal) else np.full(blocked.size, np.inf))
         self._blocked = blocked
         self.replans += 1
 
-    def distance(self, ix: int, iy: int) -> float:
-        """D at cell (ix, iy), cells (inf where no route is known); replanned first where needed."""
+    def _update(self, blocked: np.ndarray) -> bool:
+        """Bring D to the map's ``blocked`` cells without a search, where the change leaves every
+        distance but the changed cells' own as it was; False (D untouched) where a search is needed.
+
+        A newly blocked cell's D becomes inf; no other D changes if each of its children (the
+        neighbours whose D is one more) keeps a neighbour, not blocked, whose D is one less (by
+        induction over D from the goal: every cell keeps a parent at its distance). A newly free
+        cell's D becomes one more than its nearest neighbour's (0 in the goal disk); no other D
+        changes if no neighbour's D is more than one more than that. Free cells are taken one at a
+        time, each on the map the ones before it left."""
         n = self.map.geometry.n
-        here = ix * n + iy
+        newly_blocked = np.flatnonzero(blocked & ~self._blocked)
+        newly_free = np.flatnonzero(~blocked & self._blocked)
+        in_goal = np.zeros(blocked.size, bool)
+        in_goal[self._goal] = True
+        dist = np.where(blocked, np.inf, self._dist)
+        if len(newly_blocked):
+            if in_goal[newly_blocked].any():
+                return False
+            nb, on_grid = _neighbours(newly_blocked, n)
+            child = on_grid & ~blocked[nb] & (self._dist[nb] == self._dist[newly_blocked][:, None] + 1)
+            children = np.unique(nb[child])
+            if len(children):
+                cn, cn_on_grid = _neighbours(children, n)
+                nearest = np.where(cn_on_grid, dist[cn], np.inf).min(axis=1)
+                if (nearest != self._dist[children] - 1).any():
+                    return False
+        still_blocked = blocked.copy()
+        still_blocked[newly_free] = True
+        for cell in newly_free:
+            nb, on_grid = _neighbours(np.array([cell]), n)
+            nb = nb[0][on_grid[0]]
+            d = 0.0 if in_goal[cell] else 1.0 + dist[nb].min()
+            if (dist[nb][~still_blocked[nb]] > d + 1).any():
+                return False
+            dist[cell], still_blocked[cell] = d, False
+        self._dist, self._blocked = dist, blocked
+        return True
+
+    def distance(self, ix: int, iy: int) -> float:
+        """D at cell (ix, iy), cells (inf where no route is known), on the map as it is now."""
         blocked = self._blocked_now()
-        if self._dist is not None:
-            newly_blocked = blocked & ~self._blocked
-            if (~blocked & self._blocked).any() or (self._dist[newly_blocked] < self._dist[here]).any():
-                self._dist = None
-        if self._dist is None:
+        if self._dist is None or not self._update(blocked):
             self._replan(blocked)
-        return float(self._dist[here])
+        return float(self._dist[ix * self.map.geometry.n + iy])
 
     def first_motions(self, ix: int, iy: int, heading: int) -> np.ndarray:
         """(n_motion,) bool: the motions on the route from cell (ix, iy) facing ``heading`` (the
@@ -218,3 +249,31 @@ def _grid_edges(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 _EDGES: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+_NO_STEP = 1e9
+"""The cost of a step into or out of a blocked cell in :func:`_grid_graph`'s weights."""
+
+
+def _grid_graph(n: int):
+    """The (n * n, n * n) CSR graph of :func:`_grid_edges`, its weights for the caller to set
+    (one per process and grid size: rebuilding the structure cost as much as the search)."""
+    from scipy.sparse import csr_matrix
+
+    if n not in _GRAPHS:
+        src, dst = _grid_edges(n)
+        indptr = np.zeros(n * n + 1, np.int32)
+        np.cumsum(np.bincount(src, minlength=n * n), out=indptr[1:])
+        _GRAPHS[n] = csr_matrix((np.ones(len(dst)), dst, indptr), shape=(n * n, n * n))
+    return _GRAPHS[n]
+
+
+_GRAPHS: dict[int, object] = {}
+
+
+def _neighbours(cells: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(len(cells), 4) flat indices of each flat cell's 4-neighbours on an (n, n) grid (0 where
+    off the grid) and (len(cells), 4) bool, which are on it."""
+    x, y = np.divmod(cells, n)
+    nb = cells[:, None] + np.array([n, -n, 1, -1])
+    on_grid = np.stack([x + 1 < n, x > 0, y + 1 < n, y > 0], axis=1)
+    return np.where(on_grid, nb, 0), on_grid

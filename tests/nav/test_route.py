@@ -55,19 +55,47 @@ def test_no_route_no_hint():
     assert not route.first_motions(5, 10, 0).any() and route.distance(5, 10) == np.inf
 
 
-def test_the_route_replans_only_where_the_answer_can_change():
-    """A cell found occupied farther from the goal than the drone leaves the route as it was; one on
-    the way (nearer the goal) makes it replan."""
+def test_the_route_searches_again_only_where_a_distance_changes():
+    """Open map, target (15, 10), goal disk of radius 1: a cell found occupied whose children all
+    keep another parent as near the goal leaves every other distance as it was (no search); one on
+    the way makes the route search again; a visit that frees a cell of a wall opens a shortcut and
+    searches again, one that opens nothing does not."""
     m, route = _route((15, 10))
     route.first_motions(5, 10, 0)
     assert route.replans == 1
-    m.occupy(2, 10)  # behind the drone: farther from the goal
+    m.occupy(2, 12)  # (1, 12) and (2, 13), one step farther, have (1, 11) and (3, 13) as near
     route.first_motions(5, 10, 0)
-    assert route.replans == 1
-    m.occupy(9, 10)  # on the way
+    assert route.replans == 1 and route.distance(2, 12) == np.inf
+    m.occupy(9, 10)  # on the way: (8, 10) has no other neighbour as near the goal
     plan = route.first_motions(5, 10, 0)
     # the way round the cell is two steps longer; forward 4 stops at 8, still the move that gains most
     assert route.replans == 2 and route.distance(5, 10) == 9 + 2 and plan[FORWARD_4]
+    m.visit(2, 12)  # the cell freed: it brings no neighbour nearer
+    assert route.distance(5, 10) == 11 and route.replans == 2 and route.distance(2, 12) == 14
+    m.visit(9, 10)  # freed again: the straight way is back
+    assert route.distance(5, 10) == 9 and route.replans == 3
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_the_maintained_route_equals_a_route_planned_from_scratch_on_changing_maps(seed):
+    """Random walls found and cells visited, a few a step, on a 20 x 20 map: every step, the route
+    kept up to date (searched again only where needed) gives the distances and the hint of a route
+    planned afresh on the same map, from every cell the drone could stand in."""
+    gen = np.random.default_rng(seed)
+    m, route = _route((15, 10))
+    searches = checked = 0
+    for _ in range(60):
+        for _ in range(int(gen.integers(0, 4))):
+            m.occupy(*gen.integers(0, 20, size=2))
+        if gen.random() < 0.3:
+            m.visit(*gen.integers(0, 20, size=2))
+        fresh = PerceivedRoute(m, KINDS, CELLS, goal_radius_cells=1.0)
+        ix, iy = gen.integers(0, 20, size=2)
+        heading = int(gen.integers(0, 4))
+        assert np.array_equal(route.first_motions(ix, iy, heading), fresh.first_motions(ix, iy, heading))
+        assert np.array_equal(route._dist, fresh._dist)
+        searches, checked = route.replans, checked + 1
+    assert searches < checked  # kept up to date without a search on some steps
 
 
 def _route_env(nav_data, mode="ground_truth", **nav):
