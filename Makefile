@@ -65,7 +65,8 @@ demo: $(STAMP)
 		--seed 0 $(TIMESTEPS) --out $(RUNS)/adaptive-I-s0
 	$(PY) scripts/evaluate.py --run $(RUNS)/adaptive-I-s0 --split test --backend live --n-paths 50
 	$(PY) scripts/nav_report.py --runs $(RUNS)/ground-truth-s0 $(RUNS)/static-1-s0 \
-		$(RUNS)/adaptive-I-s0 --out $(RUNS)/report
+		$(RUNS)/adaptive-I-s0 --baselines random,greedy,astar,seen_map,map_plan,map_route --baseline-paths 200 \
+		--out $(RUNS)/report
 	@echo "demo done: $(WORLD)/map.png, $(DATASET)/preview.png, $(CACHE), $(PATHS),"
 	@echo "           $(MODEL)/metrics.json, $(if $(TRAIN_MDE),$(call folder,mde-experiments)/,) runs/energy/local-cpu.md,"
 	@echo "           $(RUNS)/*/test.json, $(RUNS)/adaptive-I-s0/eval_test_live.json, $(RUNS)/report/"

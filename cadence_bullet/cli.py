@@ -340,6 +340,18 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _baseline_names(listed: str) -> tuple[str, ...]:
+    """``--baselines``' comma-separated names, each one of ``nav.baselines.BASELINES``."""
+    from cadence_bullet.errors import ConfigError
+    from cadence_bullet.nav.baselines import BASELINES
+
+    names = tuple(listed.split(","))
+    unknown = [n for n in names if n not in BASELINES]
+    if unknown:
+        raise ConfigError(f"--baselines: unknown {', '.join(unknown)} (known: {', '.join(BASELINES)})")
+    return names
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     from cadence_bullet.analysis.report import nav_report
 
@@ -350,7 +362,8 @@ def cmd_report(args: argparse.Namespace) -> int:
         print(tables["md"], end="")
         print(f"report.md, report.json and the figures in {args.out}, from {args.results} alone")
         return 0
-    report = nav_report(args.runs, args.out, _fallback_preset(args))
+    report = nav_report(args.runs, args.out, _fallback_preset(args), _baseline_names(args.baselines),
+                        args.baseline_paths)
     for name, r in report["runs"].items():
         t = r["test"]
         share = r.get("energy_vs_largest_static")
@@ -416,13 +429,10 @@ def cmd_baselines(args: argparse.Namespace) -> int:
     from cadence_bullet.config import apply_overrides
     from cadence_bullet.errors import ConfigError
     from cadence_bullet.fsutil import atomic_write_json
-    from cadence_bullet.nav.baselines import BASELINES, evaluate_baselines
+    from cadence_bullet.nav.baselines import evaluate_baselines
     from cadence_bullet.nav.env import CadenceNavEnv
 
-    names = tuple(args.baselines.split(","))
-    unknown = [n for n in names if n not in BASELINES]
-    if unknown:
-        raise ConfigError(f"--baselines: unknown {', '.join(unknown)} (known: {', '.join(BASELINES)})")
+    names = _baseline_names(args.baselines)
     if args.out.exists():
         raise ConfigError(f"{args.out} exists: give a new --out (baselines never overwrite a file)")
     cfg, _ = _config(args)
@@ -681,6 +691,11 @@ def _report_parser(sub) -> None:
     source.add_argument("--results", type=Path,
                         help="a results folder (a report's results/, or a committed results/NAME): the tables, "
                              "the claims and the summary figures from its JSON alone")
+    rp.add_argument("--baselines", default="random,greedy",
+                    help="comma-separated, of random, greedy, astar, seen_map, map_plan, map_route (the map "
+                         "planners also on the network's estimate at each width)")
+    rp.add_argument("--baseline-paths", type=_count, default=None,
+                    help="fly the baselines on an even spread of this many test paths (default: all)")
     rp.add_argument("--out", type=Path, required=True)
     rp.set_defaults(func=cmd_report)
 

@@ -713,6 +713,10 @@ class ExperimentConfig:
     also chooses 0. At alpha 64 its narrowest layers keep one channel."""
     cpus_per_trial: float = 1.0
     """CPUs Ray reserves for each (policy, seed) trial; torch runs that many threads in it."""
+    baseline_paths: int = 1000
+    """Test paths (an even spread of every world's) the report flies each baseline on: A*, the
+    seen-map expert and the perceived-map planners on the rendered depth and at each width (the
+    seen-map expert and the map_plan planner cost about 0.3 s a quick path); 0: all."""
 
     def __post_init__(self) -> None:
         _check(len(self.seeds) > 0 and all(int(s) == s and s >= 0 for s in self.seeds)
@@ -724,6 +728,7 @@ class ExperimentConfig:
         _check(len(self.rhos_ii) > 1 and max(self.rhos_ii) == 1 and all(0 < r <= 1 for r in self.rhos_ii),
                "experiment.rhos_ii must include 1 and be in (0, 1]")
         _check(self.cpus_per_trial > 0, "experiment.cpus_per_trial must be > 0")
+        _check(self.baseline_paths >= 0, "experiment.baseline_paths must be >= 0 (0: all)")
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import pytest
 
 from cadence_bullet.config import MDEConfig, apply_overrides, get_preset
 from cadence_bullet.experiment.plan import plan_experiment
+from cadence_bullet.nav.baselines import BASELINES, MAP_BASELINES
 from cadence_bullet.perception.network import SlimmableDepthNet
 
 
@@ -95,7 +96,8 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     from cadence_bullet.experiment.run import run_experiment
 
     monkeypatch.chdir(tmp_path)  # the data stages' default folders (worlds/, caches/, ...) go here
-    cfg = apply_overrides(tiny_cfg, {"dqn": {"total_timesteps": 200}, "dqfd": {"dqfd_pretrain_steps": 10}})
+    cfg = apply_overrides(tiny_cfg, {"dqn": {"total_timesteps": 200}, "dqfd": {"dqfd_pretrain_steps": 10},
+                                     "experiment": {"baseline_paths": 12}})
     lines = []
     record = run_experiment(cfg, "runs/experiment-tiny", log=lines.append)
     plan = plan_experiment(cfg, "runs/experiment-tiny")
@@ -120,6 +122,11 @@ def test_tiny_study_runs_end_to_end_on_local_ray_and_resumes(tmp_path, monkeypat
     # the largest static pipeline: size 16, the separately trained network before the slimmable at rho 1
     assert table["adaptive 1/0.125/0.0625/0"]["vs_largest_static"]["against"] == "static network 16"
     assert table["static network 8"]["size"] == 8 and table["static rho 0.5"]["size"] == 8
+    # every baseline on the same 12 test paths, the perceived-map planners also on each width's estimate
+    base = report["baselines"]
+    assert set(base) == set(BASELINES) | {f"{b} at rho {r:g}" for b in MAP_BASELINES for r in cfg.mde.rhos}
+    assert {s["paths"] for s in base.values()} == {12} and base["astar"]["success_rate"] == 1.0
+    assert base["map_route at rho 0.125"]["mean_energy_mJ"] < base["map_route at rho 1"]["mean_energy_mJ"]
     # static networks of sizes 16 and 8 spend the profile's energy of their own size per acquisition
     e16, e8 = (table[f"static network {a}"]["energy"]["mean"] / table[f"static network {a}"]["acquisitions"]["mean"]
                for a in (16, 8))

@@ -1,7 +1,8 @@
 """The paper's navigation figures and table from finished training runs.
 
 Reads each run folder's ``config.json``, ``validation.json`` and ``test.json`` (``train_policy``),
-runs the random and greedy baselines on the same test paths, and writes into ``out``:
+runs the baselines on the same test paths (random and greedy; the study adds A*, the seen-map
+expert and the perceived-map planners at each width), and writes into ``out``:
 
 - ``learning_curves.png``: validation success against environment steps, per policy the mean
   over its seeds' runs with their min-max band;
@@ -75,21 +76,36 @@ def _load_run(run: Path) -> dict:
     return {**out, "label": _policy_name(_policy_key(out))}
 
 
-def _baselines(run: dict, cfg: Preset) -> dict:
+def _baselines(run: dict, cfg: Preset, names: tuple[str, ...] = ("random", "greedy"), n_paths: int | None = None
+               ) -> dict:
+    """Each baseline of ``names`` (``nav.baselines.BASELINES``) on the run's test paths (``n_paths``:
+    an even spread of that many; the same ones for every baseline), named as it flew: random and
+    greedy priced as the static pipeline at rho 1 (on ground truth where no network was ever
+    predicted), A* and the seen-map expert on the true occupancy, the perceived-map planners
+    (map_plan, map_route) on the rendered depth and, as ``NAME at rho R``, on the network's
+    estimate at each of its widths (``mde.rhos``) where one was predicted."""
+    from cadence_bullet.nav.baselines import MAP_BASELINES, evaluate_baselines
     from cadence_bullet.nav.env import CadenceNavEnv
-    from cadence_bullet.nav.evaluate import GreedyPolicy, RandomPolicy, evaluate_policy
 
     c = run["config"]
     model = (c.get("inputs") or {}).get("predictions")
     cache = as_list(c["cache"])[0]
     predicted = model is not None or read_manifest(Path(cache), "cadence cache").get("latest_predictions")
-    # priced as the static pipeline at rho 1; where no network was ever predicted (a study of
-    # ground-truth policies alone) on ground truth, at no depth energy
-    env = CadenceNavEnv(c["cache"], c["paths"], cfg, mode="static" if predicted else "ground_truth", static_rho=1.0,
-                        model=model)
+
+    def env(mode: str, rho: float = 1.0) -> CadenceNavEnv:
+        return CadenceNavEnv(c["cache"], c["paths"], cfg, mode=mode, static_rho=rho, model=model)
+
     out = {}
-    for name, policy in (("random", RandomPolicy(env, seed=0)), ("greedy", GreedyPolicy(env))):
-        out[name] = evaluate_policy(policy, env, "test")[0]
+    priced = [n for n in names if n in ("random", "greedy")]
+    if priced:
+        out.update(evaluate_baselines(env("static" if predicted else "ground_truth"), "test", priced, n_paths))
+    on_truth = [n for n in names if n not in priced]
+    if on_truth:
+        out.update(evaluate_baselines(env("ground_truth"), "test", on_truth, n_paths))
+    on_estimate = [n for n in names if n in MAP_BASELINES]
+    for rho in cfg.mde.rhos if predicted and on_estimate else ():
+        flown = evaluate_baselines(env("static", rho), "test", on_estimate, n_paths)
+        out.update({f"{name} at rho {rho:g}": summary for name, summary in flown.items()})
     return out
 
 
@@ -215,13 +231,20 @@ def summary_figures(runs: list[dict], base: dict) -> dict[str, bytes]:
     for (name, s), marker in zip(base.items(), ("x", "^"), strict=False):  # random, greedy
         ax.plot(s["mean_energy_mJ"], s["success_rate"], marker, color="dimgrey", mfc="none", ms=7,
                 label=f"{name} (rho 1)")
+    for planner, marker in (("map_plan", "d"), ("map_route", "v")):  # the classical pipeline, width by width
+        points = sorted((s["mean_energy_mJ"], s["success_rate"]) for name, s in base.items()
+                        if name.startswith(f"{planner} at rho "))
+        if points:
+            ax.plot(*zip(*points, strict=True), marker=marker, ls=":", color="grey", mfc="none", ms=6,
+                    label=f"{planner} on the estimate, each width")
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the points, not over them
     figs["success_energy.png"] = _finish(fig, ax, "depth-network energy per test path (mJ)", "test success",
                                          legend=False)
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     entries = [(f"{name} ({len(m)} seeds)", [r["summary"]["success_per_level"] for r in m])
-               for name, m in groups.items()] + [(name, [s["success_per_level"]]) for name, s in base.items()]
+               for name, m in groups.items()] + [(name, [s["success_per_level"]]) for name, s in base.items()
+                                                 if " at rho " not in name]  # the truth's baselines only
     levels = sorted({int(k) for _, per_seed in entries for per in per_seed for k in per})
     w = 0.8 / len(entries)
     for j, (label, per_seed) in enumerate(entries):  # the mean over seeds per level
@@ -552,11 +575,13 @@ def _table(runs: list[dict], base: dict) -> str:
 
 
 @owns_output("report")
-def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None = None) -> dict:
+def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None = None,
+               baselines: tuple[str, ...] = ("random", "greedy"), baseline_paths: int | None = None) -> dict:
     """Write the figures, report.json and report.md for ``run_dirs`` into ``out``; returns the
     report (per run: label, test summary, best validation; baselines; the adaptive policy's
-    energy as a share of the largest static pipeline's). The baselines run under the first run's
-    own preset; ``cfg`` is only for runs that predate stored presets."""
+    energy as a share of the largest static pipeline's). The baselines (:func:`_baselines`'
+    ``names`` and ``n_paths``) run under the first run's own preset; ``cfg`` is only for
+    runs that predate stored presets."""
     from cadence_bullet.nav.run import load_run
 
     runs = [_load_run(Path(d)) for d in run_dirs]
@@ -565,7 +590,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     cfg, _ = load_run(run_dirs[0], cfg)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    base = _baselines(runs[0], cfg)
+    base = _baselines(runs[0], cfg, tuple(baselines), baseline_paths)
     report = {"runs": {r["name"]: {"label": r["label"], "test": r["summary"],
                                    "best_val_success": max((v["success_rate"] for v in r["validation"]), default=None)}
                        for r in runs},

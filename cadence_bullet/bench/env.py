@@ -131,7 +131,8 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     out["eval_paths_per_s"] = out["eval_paths_per_s_batch64"]
     out["eval_batched_same_actions"] = float(np.mean([a["actions"] == b["actions"]
                                                       for a, b in zip(timed[1][1], timed[64][1], strict=True)]))
-    log(f"cached env without the map, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s adaptive, "
+    log(f"cached env without the map, random policy, one process: {out['env_steps_per_s_adaptive']:.0f} steps/s "
+        "adaptive, "
         f"{out['env_steps_per_s_ground_truth']:.0f} ground truth (target 20,000: "
         f"{out['env_steps_per_s'] / 2e4:.2f}x)")
     log(f"with the perceived map in the observation: {out['env_steps_per_s_adaptive_map']:.0f} steps/s adaptive, "

@@ -176,6 +176,7 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     from cadence_bullet.analysis.replay import report_flights
     from cadence_bullet.analysis.report import nav_report
     from cadence_bullet.analysis.results import write_depth
+    from cadence_bullet.nav.baselines import BASELINES
     from cadence_bullet.perception.model_folder import model_spec
 
     cfg, seconds = plan.cfg, {}
@@ -227,7 +228,8 @@ def _run(plan: Plan, ray, ray_address: str | None, log) -> dict:
     runs = [s["run_dir"] for s in specs]
     if not all(Path(r, "test.json").is_file() for r in runs):
         raise DatasetError(f"{plan.out}: some trials left no test.json")
-    report = nav_report(runs, plan.out / "report")
+    report = nav_report(runs, plan.out / "report", baselines=BASELINES,
+                        baseline_paths=cfg.experiment.baseline_paths or None)
     depth = {m.name: {**json.loads((m.folder / "metrics.json").read_text()), "alpha": m.mde.alpha,
                       "priced_size": {f"{r:g}": model_spec(m.folder).priced_size(r) for r in m.mde.rhos}}
              for m in plan.models}

@@ -98,13 +98,13 @@ def baseline_policy(name: str, env: CadenceNavEnv):
 def evaluate_baselines(env: CadenceNavEnv, split: str = "test", names=BASELINES, n_paths: int | None = None
                        ) -> dict[str, dict]:
     """Each baseline's summary (``evaluate_policy``'s) on ``split``'s paths of every world of ``env``.
-    The map baselines fly with the map and the route on, the others without them."""
+    The map baselines fly with the map and the route on (turned on where ``env`` has them off),
+    the others on ``env`` as it is."""
     out = {}
     for name in names:
         flown = env
-        on = name in MAP_BASELINES
-        if (env.nav.map_in_obs, env.nav.map_plan_in_obs) != (on, on):
-            nav = dataclasses.replace(env.nav, map_in_obs=on, map_plan_in_obs=on)
+        if name in MAP_BASELINES and not (env.nav.map_in_obs and env.nav.map_plan_in_obs):
+            nav = dataclasses.replace(env.nav, map_in_obs=True, map_plan_in_obs=True)
             cfg = dataclasses.replace(env.cfg, nav=nav)
             flown = CadenceNavEnv([None] * len(env.worlds), [w.paths_dir for w in env.worlds], cfg, mode=env.mode,
                                   static_rho=env.rhos[0], backend=env.backends)

@@ -10,9 +10,12 @@ from cadence_bullet.nav.env import CadenceNavEnv
 def test_every_baseline_flies_every_test_path_and_the_oracle_reaches_them_all(nav_data):
     """A* on the whole map reaches every test path; the seen-map expert (true occupancy of what it
     has seen) and the planner on the perceived map (only the depth it perceived) nearly all of them
-    on the tiny world; random flight far fewer."""
+    on the tiny world; random flight far fewer. The env has the quick preset's map switches and
+    teacher."""
     cache, paths, cfg = nav_data
-    env = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": {"map_in_obs": True}}), mode="ground_truth")
+    nav = {"map_in_obs": True, "map_plan_in_obs": True, "map_range_sensor": True, "mask_blocked_moves": True}
+    env = CadenceNavEnv(cache, paths, apply_overrides(cfg, {"nav": nav, "warm_start": {"expert": "route"}}),
+                        mode="ground_truth")
     out = evaluate_baselines(env, "test")
     assert set(out) == set(BASELINES)
     n = len(env.paths["test"])
