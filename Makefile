@@ -36,8 +36,8 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt cadence_bullet/experiment/shi
 
 install: $(STAMP)
 
-# what the demo runs and about how long it takes on 2 cores (measured stage by stage; README)
-DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 60 minutes,about 30 minutes (TRAIN_MDE=1: about 60))
+# what the demo runs and about how long it takes on 2 cores (its stages' measured times added up; README)
+DEMO_MINUTES_quick := $(if $(TRAIN_MDE),about 90 minutes,about an hour (TRAIN_MDE=1: about 90 minutes))
 DEMO_MINUTES_tiny := about 1 minute
 DEMO_MINUTES_paper := many hours (never run end to end; cadence experiment --preset paper --smoke prices it)
 

@@ -505,8 +505,8 @@ class DQNConfig:
     """'double_dqn' (the paper's; with DQfD's demonstrations where the ``dqfd`` section asks for
     them) or 'dqn' (stable-baselines3's DQN, max target, no DQfD)."""
     total_timesteps: int = 300000
-    """Environment steps to train for (RL runs at about 1,300 steps/s on 2 cores with the quick
-    defaults; at 100,000 steps validation success was still rising)."""
+    """Environment steps to train for (quick, with the map and its route: 100,000 steps, gradient
+    steps included, in about 8 minutes on 2 cores)."""
     learning_rate: float = 3e-4
     """Adam learning rate (for batch 256; 1e-4 was the rate of batch 32, scaled by the square root
     of the batch ratio)."""

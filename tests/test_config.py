@@ -109,3 +109,16 @@ def test_quick_navigates_with_the_perceived_map_and_the_paper_keeps_its_observat
     assert quick.warm_start.expert == "route" and quick.nav.map_occupancy == "evidence"
     assert not (paper.nav.map_in_obs or paper.nav.map_plan_in_obs or paper.nav.mask_blocked_moves)
     assert paper.warm_start.demo_paths == 0
+
+
+def test_the_documented_configs_load_and_memoryless_turns_every_map_switch_off():
+    """docs/configs/*.yaml are what docs/ablations.md trains with: each loads on quick, and the
+    memoryless one is the quick preset with the map, its route and their teacher off."""
+    from pathlib import Path
+
+    configs = sorted((Path(__file__).parents[1] / "docs" / "configs").glob("*.yaml"))
+    assert {c.name for c in configs} >= {"map-route.yaml", "memoryless.yaml"}
+    loaded = {c.name: load_config("quick", c) for c in configs}
+    nav, start = loaded["memoryless.yaml"].nav, loaded["memoryless.yaml"].warm_start
+    assert not (nav.map_in_obs or nav.map_plan_in_obs or nav.mask_blocked_moves or nav.map_range_sensor)
+    assert start.expert == "planner" and loaded["map-route.yaml"].nav.map_plan_in_obs
