@@ -19,6 +19,8 @@ PAGES = ("README.md", "docs/results.md", "docs/configuration.md", "docs/benchmar
 QUICK_MODEL = "models/quick-7/mde-slim-I"
 NAVIGATOR = "results/quick-navigator"
 """The navigator with memory's committed results (docs/configs/map-route.yaml, 3 seeds)."""
+STUDY = "results/quick"
+"""The paper's study on the quick preset's defaults (``cadence experiment --preset quick --seeds 0,1,2``)."""
 BENCH = "results/bench"
 """The committed benchmark records (``python -m cadence_bullet.bench NAME --record results/bench``)."""
 
@@ -153,6 +155,45 @@ def navigator_headline() -> str:
                      + " | ".join(f"{100 * b.get('success_per_world', {}).get(w, float('nan')):.1f} %" for w in worlds)
                      + " | |")
     return f"From `{NAVIGATOR}/`:\n\n" + "\n".join(lines) + "\n"
+
+
+def study(folder: str = STUDY) -> str:
+    """The paper's study, seed by seed, with its headline table and the claims, from its results folder."""
+    from cadence_bullet.analysis.results import results_tables
+
+    tables = results_tables(REPO / folder)
+    return _source(folder, tables["study"]) + "\n\n" + tables["md"]
+
+
+def study_headline(folder: str = STUDY) -> str:
+    """The README's lines of the study: per policy the test success and the depth energy per path,
+    mean +- sd over the seeds; each adaptive policy against the largest static pipeline, with the
+    95 % interval of each difference over the seeds; the baselines on the same test paths."""
+    from cadence_bullet.analysis.results import load_results, results_tables
+
+    tables = results_tables(REPO / folder)
+    table, n_paths = tables["headline"], load_results(REPO / folder)[1][0]["summary"]["paths"]
+
+    def interval(c: dict, key: str) -> str:
+        lo_hi = c["interval"][key]
+        return "" if lo_hi is None else f" [{lo_hi[0]:+.1f}, {lo_hi[1]:+.1f}]"
+
+    lines = ["| policy | seeds | test success | depth energy per path | against the largest static pipeline |",
+             "|---|---|---|---|---|"]
+    for name, v in table.items():
+        c = v.get("vs_largest_static")
+        against = "" if c is None else (
+            f"success {c['success_points']:+.1f} points{interval(c, 'success_points')}, energy "
+            + ("n/a" if c["energy"] is None else f"{c['energy']:+.1f} %{interval(c, 'energy')}"))
+        lines.append(f"| {name} | {v['success']['seeds']} | {100 * v['success']['mean']:.1f} +- "
+                     f"{100 * v['success']['sd']:.1f} % | {v['energy']['mean']:,.0f} mJ | {against} |")
+    for name, b in tables["baselines"].items():
+        lines.append(f"| {name} (baseline, {b['paths']:,} paths) | | {100 * b['success_rate']:.1f} % | "
+                     f"{b['mean_energy_mJ']:,.0f} mJ | |")
+    against = next((v["vs_largest_static"]["against"] for v in table.values() if "vs_largest_static" in v), None)
+    note = f"; the largest static pipeline: {against}" if against else ""
+    return (f"From `{folder}/` (every world's {n_paths:,} hold-out test paths; intervals: 95 % Welch t over the "
+            f"seeds{note}):\n\n" + "\n".join(lines) + "\n")
 
 
 def _number(v) -> str:

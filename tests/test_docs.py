@@ -55,3 +55,27 @@ def test_every_config_key_has_a_meaning_on_the_configuration_page():
         if dataclasses.is_dataclass(cls):
             missing = {f.name for f in dataclasses.fields(cls)} - set(_field_docs(cls))
             assert not missing, f"{section.name}: no docstring under {sorted(missing)} (config.py)"
+
+
+def test_the_study_headline_gives_each_policy_its_spread_and_the_adaptive_one_its_interval(tmp_path):
+    """study_headline (the README's block once the quick study's results are committed) on a results
+    folder of three static and three adaptive seeds: the means, the difference against the largest
+    static pipeline with its interval, the baselines with their path counts."""
+    from cadence_bullet.analysis import results
+    from cadence_bullet.docs import study_headline
+    from tests.analysis.test_results import _run
+
+    paths = [{"world": "tiny-7", "path": i, "success": i % 2 == 0} for i in range(9)]
+    runs = [_run(f"{m}-s{s}", m, s, success + 0.01 * s, energy, paths)
+            for m, success, energy in (("static", 0.50, 40.0), ("adaptive", 0.60, 10.0)) for s in range(3)]
+    for r in runs:
+        r["summary"]["paths"] = len(paths)
+    base = {"astar": {"success_rate": 1.0, "success_per_level": {"0": 1.0}, "mean_energy_mJ": 0.0, "paths": 9}}
+    results.write_results(tmp_path, runs, base, command=["cadence", "report"], profile="jetson-orin-nano")
+    text = study_headline(str(tmp_path))
+    assert "every world's 9 hold-out test paths" in text
+    assert "| static network 8 | 3 | 51.0 +- 0.8 % | 40 mJ |  |" in text
+    # +10 points on every seed, over spreads of 0.8 on both sides (Welch: not paired); energy -75 % on every seed
+    assert ("| adaptive 1/0.5 | 3 | 61.0 +- 0.8 % | 10 mJ | success +10.0 points [+7.7, +12.3], energy -75.0 % "
+            "[-75.0, -75.0] |") in text
+    assert "| astar (baseline, 9 paths) | | 100.0 % | 0 mJ | |" in text
