@@ -13,7 +13,8 @@ the paper's claims and the success-energy figure from it, without a run folder::
     policies/RUN.json             per trained policy and seed: mode and widths, the network it saw,
                                   the test summary (success overall, per level and per world, energy,
                                   acquisitions, latency, steps), the test paths it solved (a bitmap
-                                  per world), the best validation success, the minutes it took
+                                  per world), the best validation success, the minutes it took, the
+                                  commit of the code that trained it (null for runs that predate it)
 
 Every file is a few kB: a policy's 1,000 test paths are 250 hex digits a world.
 """
@@ -21,12 +22,12 @@ Every file is a few kB: a policy's 1,000 test paths are 250 hex digits a world.
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.fsutil import atomic_write_json
+from cadence_bullet.provenance import git_commit
 
 SCHEMA = 1
 """The layout version of every results file (``schema``)."""
@@ -46,17 +47,6 @@ def _bits(solved: list[bool]) -> str:
 
 def _unbits(hexdigits: str, n: int) -> list[bool]:
     return [c == "1" for c in "".join(f"{int(d, 16):04b}" for d in hexdigits)][:n]
-
-
-def git_commit() -> dict:
-    """The commit the working tree is at and whether it differs from it; nulls outside a git checkout."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, check=True).stdout.strip() != ""
-    except (OSError, subprocess.CalledProcessError):
-        return {"commit": None, "dirty": None}
-    return {"commit": head, "dirty": dirty}
 
 
 def policy_record(run: dict) -> dict:
@@ -83,7 +73,7 @@ def policy_record(run: dict) -> dict:
             "network": None if net is None else {"alpha": net.get("alpha"), "rhos": net.get("rhos")},
             "summary": run["summary"], "test_paths": solved,
             "best_val_success": max((v["success_rate"] for v in run["validation"]), default=None),
-            "minutes": minutes}
+            "minutes": minutes, "code": c.get("code")}
 
 
 def write_results(out: str | Path, runs: list[dict], baselines: dict, command: list[str] | None = None,

@@ -113,7 +113,7 @@ def write_record(folder: str | Path, bench: str, result: dict, seconds: float, c
     produced it: the commit, the command, the CPU."""
     import torch
 
-    from cadence_bullet.analysis.results import git_commit
+    from cadence_bullet.provenance import git_commit
 
     path = record_path(folder, bench)
     atomic_write_json(path, {"schema": SCHEMA, "bench": bench, **git_commit(), "command": command,

@@ -61,8 +61,10 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
 
     One world: ``cache`` and ``paths`` are folders and ``inputs`` names the world, its motion and
     its path request. Several: ``cache`` and ``paths`` are lists in the env's world order, and
-    ``inputs`` has ``worlds``, one such entry per world."""
+    ``inputs`` has ``worlds``, one such entry per world. ``code``: the commit of the code that
+    started (or last resumed) it (:func:`cadence_bullet.provenance.git_commit`)."""
     from cadence_bullet.nav.algorithms import model_class
+    from cadence_bullet.provenance import git_commit
 
     def inputs(w) -> dict:
         b = w.backend
@@ -71,7 +73,8 @@ def run_record(cfg: Preset, mode: str, static_rho: float, seed: int, env) -> dic
 
     record = {"schema_version": SCHEMA_VERSION, "algorithm": cfg.dqn.algorithm,
               "model_class": model_class(cfg).__name__, "mode": mode, "static_rho": static_rho,
-              "seed": seed, "preset": cfg.to_dict(), "observation": observation_spec(env.observation_space)}
+              "seed": seed, "preset": cfg.to_dict(), "observation": observation_spec(env.observation_space),
+              "code": git_commit()}
     caches = [str(Path(w.backend.cache.folder).resolve()) for w in env.worlds]
     paths = [str(w.paths_dir.resolve()) for w in env.worlds]
     b = env.worlds[0].backend

@@ -427,6 +427,9 @@ def test_a_run_folder_describes_itself(nav_data, tmp_path, capsys):
     record = json.loads((run / "config.json").read_text())
     assert record["preset"]["nav"]["rhos"] == [1.0, 0.25, 0.0] and record["algorithm"] == "double_dqn"
     assert record["inputs"]["predictions"] and record["inputs"]["world"]["world_json_sha256"]
+    from cadence_bullet.provenance import git_commit
+
+    assert record["code"] == git_commit() and len(record["code"]["commit"]) == 40  # which code trained it
     capsys.readouterr()
     assert main(["evaluate", "--run", str(run), "--split", "test"]) == 0
     own = json.loads((run / "test.json").read_text())
