@@ -79,6 +79,22 @@ def _one_policy(seed: int) -> dict:
             "peak_rss_gb": timing["peak_rss_gb"], "policy_test_success": test["success_rate"]}
 
 
+def observation_variants(cfg):
+    """``cfg`` with three observations: ``route`` (the perceived map and its route, the quick
+    defaults), ``map`` (the map without its route) and ``no_map`` (neither: the memoryless vector
+    and depth stack); the variants without the route take A* as the warm start's teacher (the
+    route teacher reads the route from the observation)."""
+    from cadence_bullet.config import apply_overrides
+
+    def observe(map_on: bool, route_on: bool):
+        nav = {"map_in_obs": map_on, "map_plan_in_obs": route_on,
+               "map_range_sensor": map_on and cfg.nav.map_range_sensor}
+        teacher = cfg.warm_start.expert if route_on or cfg.warm_start.expert != "route" else "planner"
+        return apply_overrides(cfg, {"nav": nav, "warm_start": {"expert": teacher}})
+
+    return {"route": observe(True, True), "map": observe(True, False), "no_map": observe(False, False)}
+
+
 def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     from cadence_bullet.nav.env import CadenceNavEnv
 
@@ -88,12 +104,8 @@ def run(seed: int = 7, log=print, policy: bool = True) -> dict:
     if not (cache / "manifest.json").is_file() or not (paths / "manifest.json").is_file():
         raise DatasetError(f"{cache} or {paths} missing: run `make demo` first")
     out = {}
-    # the quick defaults (the map and its route) and two lighter observations: the map without its
-    # route, and neither (the memoryless vector and depth stack)
-    with_route = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True, map_plan_in_obs=True))
-    with_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=True, map_plan_in_obs=False))
-    without_map = dataclasses.replace(cfg, nav=dataclasses.replace(cfg.nav, map_in_obs=False, map_plan_in_obs=False,
-                                                                   map_range_sensor=False))
+    variants = observation_variants(cfg)
+    with_route, with_map, without_map = variants["route"], variants["map"], variants["no_map"]
     for mode in ("adaptive", "ground_truth"):
         env = CadenceNavEnv(cache, paths, without_map, mode=mode, seed=0)
         # the warm-up builds every chunk's policy-resolution maps once
