@@ -60,8 +60,8 @@ _RUN = ("config.json", "state.json", "files.json", "checkpoint-*.zip", "replay_b
 _MODEL = ("best.safetensors", "config.json", "history.json", "last.pt", "metrics.json", "metrics-*.json",
           "test_subset_metrics.json",
           "tb/*")
-_REPORT = ("*.png", "flight-*.gif", "report.json", "report.md", "claims.md", "index.html", "results/study.json",
-           "results/depth.json", "results/policies/*.json")
+_REPORT = ("*.png", "flight-*.gif", "report.json", "baselines.json", "report.md", "claims.md", "index.html",
+           "results/study.json", "results/depth.json", "results/policies/*.json")
 
 KINDS: dict[str, OutputKind] = {k.name: k for k in (
     OutputKind("world", "cadence world generate",

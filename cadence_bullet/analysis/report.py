@@ -30,6 +30,7 @@ expert and the perceived-map planners at each width), and writes into ``out``:
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +41,7 @@ from cadence_bullet.config import Preset
 from cadence_bullet.data.shards import read_manifest
 from cadence_bullet.errors import DatasetError
 from cadence_bullet.folders import as_list
-from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json
+from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, json_bytes
 from cadence_bullet.outputs import owns_output
 
 
@@ -76,14 +77,17 @@ def _load_run(run: Path) -> dict:
     return {**out, "label": _policy_name(_policy_key(out))}
 
 
-def _baselines(run: dict, cfg: Preset, names: tuple[str, ...] = ("random", "greedy"), n_paths: int | None = None
-               ) -> dict:
+def _baselines(run: dict, cfg: Preset, names: tuple[str, ...] = ("random", "greedy"), n_paths: int | None = None,
+               store: Path | None = None) -> dict:
     """Each baseline of ``names`` (``nav.baselines.BASELINES``) on the run's test paths (``n_paths``:
     an even spread of that many; the same ones for every baseline), named as it flew: random and
     greedy priced as the static pipeline at rho 1 (on ground truth where no network was ever
     predicted), A* and the seen-map expert on the true occupancy, the perceived-map planners
     (map_plan, map_route) on the rendered depth and, as ``NAME at rho R``, on the network's
-    estimate at each of its widths (``mde.rhos``) where one was predicted."""
+    estimate at each of its widths (``mde.rhos``) where one was predicted. With ``store`` (a JSON
+    file), each baseline's summary is kept there as it finishes, under the inputs it flew on (the
+    cache, the paths, the predictions, the preset, ``n_paths``), and read back instead of flown again
+    while those inputs are the same: a report killed half-way resumes."""
     from cadence_bullet.nav.baselines import MAP_BASELINES, evaluate_baselines
     from cadence_bullet.nav.env import CadenceNavEnv
 
@@ -95,18 +99,41 @@ def _baselines(run: dict, cfg: Preset, names: tuple[str, ...] = ("random", "gree
     def env(mode: str, rho: float = 1.0) -> CadenceNavEnv:
         return CadenceNavEnv(c["cache"], c["paths"], cfg, mode=mode, static_rho=rho, model=model)
 
+    # normalised as JSON, as they are stored (tuples become lists)
+    inputs = json.loads(json_bytes({"cache": c["cache"], "paths": c["paths"], "model": model,
+                                    "predicted": str(predicted), "preset": cfg.to_dict(), "n_paths": n_paths}))
+    kept = _stored_baselines(store, inputs)
     out = {}
+
+    def fly(mode: str, rho: float, flown_names: list[str], suffix: str = "") -> None:
+        flown_env = None
+        for name in flown_names:
+            label = name + suffix
+            if label not in kept:
+                flown_env = flown_env or env(mode, rho)
+                kept[label] = evaluate_baselines(flown_env, "test", [name], n_paths)[name]
+                if store is not None:
+                    atomic_write_json(store, {"inputs": inputs, "baselines": kept})
+            out[label] = kept[label]
+
     priced = [n for n in names if n in ("random", "greedy")]
-    if priced:
-        out.update(evaluate_baselines(env("static" if predicted else "ground_truth"), "test", priced, n_paths))
-    on_truth = [n for n in names if n not in priced]
-    if on_truth:
-        out.update(evaluate_baselines(env("ground_truth"), "test", on_truth, n_paths))
+    fly("static" if predicted else "ground_truth", 1.0, priced)
+    fly("ground_truth", 1.0, [n for n in names if n not in priced])
     on_estimate = [n for n in names if n in MAP_BASELINES]
     for rho in cfg.mde.rhos if predicted and on_estimate else ():
-        flown = evaluate_baselines(env("static", rho), "test", on_estimate, n_paths)
-        out.update({f"{name} at rho {rho:g}": summary for name, summary in flown.items()})
+        fly("static", rho, on_estimate, f" at rho {rho:g}")
     return out
+
+
+def _stored_baselines(store: Path | None, inputs: dict) -> dict:
+    """The summaries ``store`` holds for exactly ``inputs`` (see :func:`_baselines`), else none."""
+    if store is None or not store.exists():
+        return {}
+    try:
+        data = json.loads(store.read_text())
+    except (OSError, ValueError):
+        return {}
+    return dict(data.get("baselines", {})) if data.get("inputs") == inputs else {}
 
 
 def _rho_stats(paths: list[dict]) -> dict:
@@ -590,7 +617,7 @@ def nav_report(run_dirs: list[str | Path], out: str | Path, cfg: Preset | None =
     cfg, _ = load_run(run_dirs[0], cfg)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    base = _baselines(runs[0], cfg, tuple(baselines), baseline_paths)
+    base = _baselines(runs[0], cfg, tuple(baselines), baseline_paths, store=out / "baselines.json")
     report = {"runs": {r["name"]: {"label": r["label"], "test": r["summary"],
                                    "best_val_success": max((v["success_rate"] for v in r["validation"]), default=None)}
                        for r in runs},

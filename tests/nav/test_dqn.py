@@ -93,7 +93,7 @@ def test_a_run_stopped_early_by_validation_is_finished_and_tested_again_without_
 
 
 @pytest.mark.slow
-def test_train_policy_smoke_and_resume(nav_data, tmp_path):
+def test_train_policy_smoke_and_resume(nav_data, tmp_path, monkeypatch):
     """The pieces work together on the tiny preset (not that it learns): curriculum pushed to the
     env, validation, checkpoints, best model, test evaluation; a rerun resumes at the end."""
 
@@ -178,6 +178,25 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path):
         len(p["actions"]) for p in json.loads((tmp_path / "run" / "test.json").read_text())["paths"])
     assert main(["report", "--preset", "tiny", "--runs", str(tmp_path / "nothing"), "--out",
                  str(tmp_path / "r2")]) == 2
+
+    # the baselines are kept as they finish: built again, the report reads them back instead of flying
+    # them, and flies anew what other inputs (here fewer paths) change
+    import cadence_bullet.nav.baselines as nav_baselines
+
+    flown, real = [], nav_baselines.evaluate_baselines
+
+    def counted(env, split, names, n_paths=None):
+        flown.append(list(names))
+        return real(env, split, names, n_paths)
+
+    monkeypatch.setattr(nav_baselines, "evaluate_baselines", counted)
+    assert main(["report", "--preset", "tiny", "--runs", run, "--out", str(tmp_path / "report")]) == 0
+    assert flown == []
+    assert json.loads((tmp_path / "report" / "report.json").read_text())["baselines"] == report["baselines"]
+    assert main(["report", "--preset", "tiny", "--runs", run, "--baseline-paths", "3", "--out",
+                 str(tmp_path / "report")]) == 0
+    assert flown == [["random"], ["greedy"]]
+    assert json.loads((tmp_path / "report" / "report.json").read_text())["baselines"]["random"]["paths"] == 3
 
 
 @pytest.mark.numerics
