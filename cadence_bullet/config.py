@@ -450,6 +450,11 @@ class NavConfig:
     ``nav.range_in_vec``): in each move direction, the first cell its free distance ends before
     (within the longest move) is occupied for good, as a bump's is, so that a move the sensor
     knows is blocked is blocked on the map and in its route too."""
+    map_range_free: bool = False
+    """With ``nav.map_range_sensor``, the cells the sensor measures free in each move direction
+    (within the longest move) are also free for good: no frame's depth can mark them occupied, so
+    that an estimate's phantom obstacle in the drone's own lines of motion is erased where the
+    sensor has looked."""
     map_occupancy: MapOccupancy = "sticky"
     """How the map combines frames (``nav.perceived_map.OCCUPANCY_RULES``): 'sticky', a cell hit
     once stays occupied; 'evidence', a cell is occupied while the frames that hit it outnumber
@@ -493,6 +498,8 @@ class NavConfig:
                "nav.map_plan_in_obs needs nav.map_in_obs (the route is planned on the perceived map)")
         _check(self.map_in_obs or not self.map_range_sensor,
                "nav.map_range_sensor needs nav.map_in_obs (it writes the sensor's readings on the perceived map)")
+        _check(self.map_range_sensor or not self.map_range_free,
+               "nav.map_range_free needs nav.map_range_sensor (it writes the free part of the sensor's readings)")
         _check(all(int(s) == s and s >= 0 for s in self.world_seeds) and len(set(self.world_seeds)) == len(
             self.world_seeds), f"nav.world_seeds must be distinct seeds >= 0, got {list(self.world_seeds)}")
 

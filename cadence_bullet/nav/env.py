@@ -262,13 +262,17 @@ class CadenceNavEnv(gym.Env):
 
     def _map_ranges(self, e: Episode) -> None:
         """``nav.map_range_sensor``: the cell each move direction's free distance ends before (the
-        avoidance's reading, up to the longest move), occupied on the episode's map."""
+        avoidance's reading, up to the longest move), occupied on the episode's map; with
+        ``nav.map_range_free`` the cells before it free for good."""
         longest = max(self._move_cells)
         for kind in ("forward", "strafe_right", "strafe_left"):
             h = move_heading(e.heading, kind)
             k = int(self.motion.run[h, e.ix, e.iy])
+            dx, dy = HEADING_STEP[h]
+            if self.nav.map_range_free and k > 0:
+                steps = np.arange(1, min(k, longest) + 1)
+                e.map.clear(e.ix + steps * dx, e.iy + steps * dy)
             if k < longest:
-                dx, dy = HEADING_STEP[h]
                 x, y = e.ix + (k + 1) * dx, e.iy + (k + 1) * dy
                 if 0 <= x < self.motion.n and 0 <= y < self.motion.n:  # beyond the edge: the border, occupied
                     e.map.occupy(x, y)

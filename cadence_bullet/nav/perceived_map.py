@@ -214,6 +214,9 @@ class PerceivedMap:
             """Cells a blocked move could not enter (occupied whatever the frames say)."""
             self.inside = (self.state == UNKNOWN).reshape(-1)
             """The world's cells (the border beyond its edge stays occupied)."""
+        self.cleared = np.zeros(side * side, bool)
+        """Cells the distance sensor measured free (flat, laid out as ``state``; :meth:`clear`): free
+        whatever the frames say."""
         self.layers = np.zeros((side, side, g.channels), np.uint8)
         """(side, side, channels) uint8 the crops' channels of every cell (module docstring)."""
         self.layers[..., 0] = 255 * (self.state == OCCUPIED)
@@ -267,7 +270,7 @@ class PerceivedMap:
         state[idx] = FREE
         layers[idx, 1] = 255
         if len(cells):
-            self._occupy(cells)
+            self._occupy(cells[~self.cleared[cells]])
 
     def _vote(self, passed: np.ndarray, hit: np.ndarray) -> None:
         """One frame's evidence ('evidence' rule): each cell in ``hit`` (flat indices) one more hit,
@@ -279,7 +282,7 @@ class PerceivedMap:
         for counts, cells in ((self.hits, hit), (self.passes, passed)):
             counts[cells] = np.minimum(counts[cells].astype(np.int16) + 1, 255).astype(np.uint8)
         touched = np.concatenate([hit, passed])
-        occupied = self.bumped[touched] | (self.hits[touched] > self.passes[touched])
+        occupied = self.bumped[touched] | (~self.cleared[touched] & (self.hits[touched] > self.passes[touched]))
         state, layers = self.state.reshape(-1), self.layers.reshape(self.side * self.side, -1)
         state[touched] = np.where(occupied, OCCUPIED, FREE)
         layers[touched, 0] = 255 * occupied
@@ -299,6 +302,19 @@ class PerceivedMap:
         move measured of the cell it could not enter."""
         p = self.geometry.pad
         self._occupy((p + np.asarray(ix, np.int64)) * self.side + (p + np.asarray(iy, np.int64)), bump=True)
+
+    def clear(self, ix, iy) -> None:
+        """Mark the world's cells (ix, iy) (ints or int arrays) free for good: what the distance
+        sensor measured of the cells a move can enter (a bump's cell stays occupied)."""
+        p = self.geometry.pad
+        cells = (p + np.asarray(ix, np.int64)) * self.side + (p + np.asarray(iy, np.int64))
+        cells = np.atleast_1d(cells)
+        if self.geometry.occupancy == "evidence":
+            cells = cells[~self.bumped[cells]]
+        self.cleared[cells] = True
+        self.state.reshape(-1)[cells] = FREE
+        layers = self.layers.reshape(self.side * self.side, -1)
+        layers[cells, 0], layers[cells, 1] = 0, 255
 
     def visit(self, ix: int, iy: int) -> None:
         """The drone stands in cell (ix, iy) for a step."""

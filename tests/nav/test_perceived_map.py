@@ -142,6 +142,28 @@ def test_a_phantom_wall_is_erased_by_frames_that_see_through_it_only_under_evide
         assert (m.layers[..., 1] == 255 * (m.state == FREE)).all()
 
 
+@pytest.mark.parametrize("rule", ["sticky", "evidence"])
+def test_cells_the_distance_sensor_measured_free_stay_free_whatever_the_frames_say(rule):
+    """``clear`` (``nav.map_range_free``): a cell the sensor measured free is not made occupied by
+    frames that read a wall in it, under either rule; the cells beyond it are mapped as before, and
+    under evidence a bump's cell stays occupied even if cleared."""
+    g = MapGeometry(n=40, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=True, range_m=64.0,
+                    crop_cells=8, visits=False, occupancy=rule)
+    m = PerceivedMap(g, target=(39, 20))
+    m.clear(np.arange(6, 11), 20)  # the five cells ahead, the phantom's among them
+    for _ in range(3):
+        m.observe(5, 20, 0, _wall(10))
+    state = m.world_state()
+    assert (state[6:11, 20] == FREE).all()
+    assert state[10, 19] == OCCUPIED and state[10, 21] == OCCUPIED  # the wall beside the sensed line
+    if rule == "evidence":
+        m.occupy(12, 20)
+        m.clear(12, 20)
+        assert m.world_state()[12, 20] == OCCUPIED
+    assert (m.layers[..., 0] == 255 * (m.state == OCCUPIED)).all()
+    assert (m.layers[..., 1] == 255 * (m.state == FREE)).all()
+
+
 def test_the_occupancy_rule_is_checked():
     with pytest.raises(ValueError, match="occupancy 'vote'"):
         MapGeometry(n=20, res_m=2.0, width_px=64, height_px=36, hfov_deg=90.0, planar_depth=True, range_m=64.0,
@@ -169,7 +191,8 @@ def test_the_env_with_the_map_passes_the_checkers(nav_data):
 
 
 @pytest.mark.parametrize("nav", [{"map_cells": 31}, {"map_cells": 4}, {"map_range_m": 0.0}, {"map_range_m": 300.0},
-                                 {"map_occupancy": "vote"}, {"map_range_sensor": True}])
+                                 {"map_occupancy": "vote"}, {"map_range_sensor": True},
+                                 {"map_in_obs": True, "map_range_free": True}])
 def test_map_settings_out_of_range_are_refused(tiny_cfg, nav):
     with pytest.raises(ConfigError, match="nav.map_"):
         apply_overrides(tiny_cfg, {"nav": nav})

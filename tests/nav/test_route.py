@@ -173,7 +173,7 @@ def test_the_range_sensor_puts_what_it_measures_on_the_map(nav_data):
     """With ``nav.map_range_sensor`` the cell each move direction's free distance ends before is
     occupied on the map, so that with the blocked moves masked the hint never points only at
     moves the mask forbids (without it, it does)."""
-    from cadence_bullet.nav.perceived_map import OCCUPIED
+    from cadence_bullet.nav.perceived_map import FREE, OCCUPIED
     from cadence_bullet.world.motion import HEADING_STEP, move_heading
 
     def conflicts(env):
@@ -189,6 +189,10 @@ def test_the_range_sensor_puts_what_it_measures_on_the_map(nav_data):
                         x, y = np.array((e.ix, e.iy)) + (k + 1) * np.array(HEADING_STEP[h])
                         if k < max(env._move_cells) and 0 <= x < env.motion.n and 0 <= y < env.motion.n:
                             assert e.map.world_state()[x, y] == OCCUPIED
+                        if env.nav.map_range_free:  # the cells before it: free whatever the frames said
+                            for j in range(1, min(k, max(env._move_cells)) + 1):
+                                cx, cy = np.array((e.ix, e.iy)) + j * np.array(HEADING_STEP[h])
+                                assert e.map.world_state()[cx, cy] == FREE
                 plan, movable = obs["plan"].astype(bool), obs["movable"].astype(bool)
                 n += plan.any() and not (plan & movable).any()
                 checked += 1
@@ -200,4 +204,7 @@ def test_the_range_sensor_puts_what_it_measures_on_the_map(nav_data):
 
     sensed, checked = conflicts(_route_env(nav_data, mask_blocked_moves=True, map_range_sensor=True))
     assert sensed == 0 and checked > 50
+    for rule in ("sticky", "evidence"):
+        assert conflicts(_route_env(nav_data, mask_blocked_moves=True, map_range_sensor=True, map_range_free=True,
+                                    map_occupancy=rule))[0] == 0
     assert conflicts(_route_env(nav_data, mask_blocked_moves=True))[0] > 0
