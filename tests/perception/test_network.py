@@ -293,7 +293,8 @@ def test_a_signed_head_moves_a_narrow_width_both_ways_where_an_unsigned_one_is_s
             hook.remove()
             # normalised with mean = each channel's maximum + 1 (variance 1, no affine shift): all below -1
             net.head_bn.bns[-1].running_mean.copy_(seen["in"].amax(dim=(0, 2, 3)) + 1.0)
-    stuck, free = plain(x), signed(x)
+    with torch.no_grad():
+        stuck, free = plain(x), signed(x)
     assert float(stuck.max() - stuck.min()) == 0.0  # relu(x) = 0 everywhere: the depth is the bias alone
     assert float(free.max() - free.min()) > 1.0  # relu(-x) still carries the image (metres)
     with torch.no_grad():  # zero negative readout: the signed head is the unsigned one on relu(x)
