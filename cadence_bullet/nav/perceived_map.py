@@ -9,7 +9,9 @@ so that a wall seen once is not erased by a ray that grazes its corner; with the
 estimates, whose errors put obstacles where there are none, the frames can instead vote
 (``OCCUPANCY_RULES``). The cells the drone has stood in are
 counted (a blocked move counts its cell again: the memory changes when the drone is stuck), and
-the target is marked.
+the target is marked. What the drone measured outranks what it saw: a cell a blocked move (or the
+distance sensor) found occupied stays occupied (:meth:`PerceivedMap.occupy`), and a cell the
+distance sensor measured free stays free (:meth:`PerceivedMap.clear`, ``nav.map_range_free``).
 
 The observation is two egocentric crops in the drone's heading frame (row 0 ahead, the last row
 behind; column 0 left), ``nav.map_cells`` square each: the cells around the drone at the grid's
