@@ -37,9 +37,9 @@ import numpy as np
 
 from cadence_bullet.analysis.results import write_results
 from cadence_bullet.analysis.stats import random_union, welch_interval
-from cadence_bullet.config import Preset
+from cadence_bullet.config import Preset, preset_from_dict
 from cadence_bullet.data.shards import read_manifest
-from cadence_bullet.errors import DatasetError
+from cadence_bullet.errors import ConfigError, DatasetError
 from cadence_bullet.folders import as_list
 from cadence_bullet.fsutil import atomic_write_bytes, atomic_write_json, json_bytes
 from cadence_bullet.outputs import owns_output
@@ -126,14 +126,20 @@ def _baselines(run: dict, cfg: Preset, names: tuple[str, ...] = ("random", "gree
 
 
 def _stored_baselines(store: Path | None, inputs: dict) -> dict:
-    """The summaries ``store`` holds for exactly ``inputs`` (see :func:`_baselines`), else none."""
+    """The summaries ``store`` holds for exactly ``inputs`` (see :func:`_baselines`), else none.
+
+    The stored preset is read through :func:`preset_from_dict`, so a setting added after the
+    baselines flew counts at its default (a new setting's default keeps the behaviour before it)."""
     if store is None or not store.exists():
         return {}
     try:
         data = json.loads(store.read_text())
-    except (OSError, ValueError):
+        stored = dict(data.get("inputs") or {})
+        if "preset" in stored:
+            stored["preset"] = json.loads(json_bytes(preset_from_dict(stored["preset"]).to_dict()))
+    except (OSError, ValueError, ConfigError):
         return {}
-    return dict(data.get("baselines", {})) if data.get("inputs") == inputs else {}
+    return dict(data.get("baselines", {})) if stored == inputs else {}
 
 
 def _rho_stats(paths: list[dict]) -> dict:

@@ -197,6 +197,21 @@ def test_train_policy_smoke_and_resume(nav_data, tmp_path, monkeypatch):
                  str(tmp_path / "report")]) == 0
     assert flown == [["random"], ["greedy"]]
     assert json.loads((tmp_path / "report" / "report.json").read_text())["baselines"]["random"]["paths"] == 3
+    # stored by a version without a setting, the baselines count it at its default; stored under
+    # another value of a setting, they fly again
+    store = tmp_path / "report" / "baselines.json"
+    stored = json.loads(store.read_text())
+    del stored["inputs"]["preset"]["nav"]["map_range_free"]
+    store.write_text(json.dumps(stored))
+    flown.clear()
+    assert main(["report", "--preset", "tiny", "--runs", run, "--baseline-paths", "3", "--out",
+                 str(tmp_path / "report")]) == 0
+    assert flown == []
+    stored["inputs"]["preset"]["dqn"]["gamma"] = 0.5
+    store.write_text(json.dumps(stored))
+    assert main(["report", "--preset", "tiny", "--runs", run, "--baseline-paths", "3", "--out",
+                 str(tmp_path / "report")]) == 0
+    assert flown == [["random"], ["greedy"]]
 
 
 @pytest.mark.numerics
