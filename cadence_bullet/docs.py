@@ -157,6 +157,14 @@ def navigator_headline() -> str:
     return f"From `{NAVIGATOR}/`:\n\n" + "\n".join(lines) + "\n"
 
 
+def _baseline_order(name: str) -> tuple:
+    """The planners from the oracle down (each on true occupancy, then on the estimate from the
+    widest width down), then greedy and random."""
+    planner, _, rho = name.partition(" at rho ")
+    ranks = ("astar", "seen_map", "map_plan", "map_route", "greedy", "random")
+    return (ranks.index(planner) if planner in ranks else len(ranks), planner, -float(rho) if rho else -2.0)
+
+
 def study(folder: str = STUDY) -> str:
     """The paper's study, seed by seed, with its headline table and the claims, from its results folder."""
     from cadence_bullet.analysis.results import results_tables
@@ -187,7 +195,7 @@ def study_headline(folder: str = STUDY) -> str:
             + ("n/a" if c["energy"] is None else f"{c['energy']:+.1f} %{interval(c, 'energy')}"))
         lines.append(f"| {name} | {v['success']['seeds']} | {100 * v['success']['mean']:.1f} +- "
                      f"{100 * v['success']['sd']:.1f} % | {v['energy']['mean']:,.0f} mJ | {against} |")
-    for name, b in tables["baselines"].items():
+    for name, b in sorted(tables["baselines"].items(), key=lambda kv: _baseline_order(kv[0])):
         lines.append(f"| {name} (baseline, {b['paths']:,} paths) | | {100 * b['success_rate']:.1f} % | "
                      f"{b['mean_energy_mJ']:,.0f} mJ | |")
     against = next((v["vs_largest_static"]["against"] for v in table.values() if "vs_largest_static" in v), None)

@@ -442,11 +442,16 @@ def _static_size(run: dict) -> tuple[float, bool]:
 
 def _by_policy(runs: list[dict]) -> dict[str, list[dict]]:
     """Runs of one policy (mode, static width, adaptive widths) together, whatever their seeds;
-    by policy name, in the order first met."""
-    groups: dict[str, list[dict]] = {}
+    by policy name, in the paper's order: ground truth, the static networks by size, the slimmable
+    network by width (each descending), the adaptive policies by their widths' count."""
+    def order(key: tuple) -> tuple:
+        mode, rho, rhos, static_net = key
+        return ({"ground_truth": 0, "static": 1, "adaptive": 2}.get(mode, 3), -static_net, -rho, -len(rhos), rhos)
+
+    groups: dict[tuple, list[dict]] = {}
     for r in runs:
-        groups.setdefault(_policy_name(_policy_key(r)), []).append(r)
-    return groups
+        groups.setdefault(_policy_key(r), []).append(r)
+    return {_policy_name(key): groups[key] for key in sorted(groups, key=order)}
 
 
 def _scaled(interval: tuple[float, float] | None, factor: float | None) -> list[float] | None:

@@ -102,9 +102,11 @@ def test_static_networks_are_their_own_policies_and_the_largest_one_is_compared_
             {**_run("static", 0, 0.35, 50, 500, 9_000), "network": slim},
             {**_run("static", 0, 0.25, 50, 300, 4_000, static_rho=0.5), "network": slim},
             {**_run("adaptive", 0, 0.33, 40, 200, 2_000), "network": slim}]
-    table = headline(runs)
-    assert list(table) == ["static network 64", "static network 32", "static rho 1", "static rho 0.5",
-                           "adaptive 1/0.5/0"]
+    gt = _run("ground_truth", 0, 0.5, 50, 0, 0)
+    table = headline([runs[4], runs[2], gt, runs[1], runs[3], runs[0]])  # the paper's order, whatever the runs'
+    assert list(table) == ["ground-truth depth", "static network 64", "static network 32", "static rho 1",
+                           "static rho 0.5", "adaptive 1/0.5/0"]
+    table.pop("ground-truth depth")
     assert [table[n]["size"] for n in list(table)[:4]] == [64, 32, 64, 32]
     # at equal size the separately trained network is the paper's static pipeline, not the slimmable at rho 1
     change = table["adaptive 1/0.5/0"]["vs_largest_static"]
