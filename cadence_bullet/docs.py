@@ -129,34 +129,6 @@ def navigator() -> str:
     return _source(NAVIGATOR, tables["study"]) + "\n\n" + tables["md"]
 
 
-def navigator_headline() -> str:
-    """The README's lines of it: test success over every world's hold-out paths and per world, mean
-    +- sd over the seeds, the minutes per policy, and the baselines on the same paths."""
-    import numpy as np
-
-    from cadence_bullet.analysis.results import load_results, world_order
-
-    study, runs, _ = load_results(REPO / NAVIGATOR)
-    worlds = sorted({w for r in runs for w in r["summary"].get("success_per_world", {})}, key=world_order)
-    n_paths = runs[0]["summary"]["paths"]
-
-    def spread(values: list[float]) -> str:
-        return f"{100 * np.mean(values):.1f} +- {100 * np.std(values):.1f} %"
-
-    minutes = [r["minutes"]["total"] for r in runs if "total" in r["minutes"]]
-    lines = [f"| policy | seeds | test success, all {n_paths:,} paths | " + " | ".join(worlds) + " | minutes |",
-             "|---|---|---|" + "---|" * len(worlds) + "---|"]
-    lines.append(f"| the navigator with memory, rendered depth | {len(runs)} | "
-                 f"**{spread([r['summary']['success_rate'] for r in runs])}** | "
-                 + " | ".join(spread([r["summary"]["success_per_world"][w] for r in runs]) for w in worlds)
-                 + (f" | {min(minutes):g}-{max(minutes):g} |" if minutes else " | |"))
-    for name, b in study["baselines"].items():
-        lines.append(f"| {name} | | {100 * b['success_rate']:.1f} % | "
-                     + " | ".join(f"{100 * b.get('success_per_world', {}).get(w, float('nan')):.1f} %" for w in worlds)
-                     + " | |")
-    return f"From `{NAVIGATOR}/`:\n\n" + "\n".join(lines) + "\n"
-
-
 def _baseline_order(name: str) -> tuple:
     """The planners from the oracle down (each on true occupancy, then on the estimate from the
     widest width down), then greedy and random."""
@@ -200,7 +172,8 @@ def study_headline(folder: str = STUDY) -> str:
                      f"{b['mean_energy_mJ']:,.0f} mJ | |")
     against = next((v["vs_largest_static"]["against"] for v in table.values() if "vs_largest_static" in v), None)
     note = f"; the largest static pipeline: {against}" if against else ""
-    return (f"From `{folder}/` (every world's {n_paths:,} hold-out test paths; intervals: 95 % Welch t over the "
+    return (f"From `{folder}/` (every world's {n_paths:,} hold-out test paths; static rho R: the slimmable network "
+            f"held at width R; adaptive: the widths it chooses from; intervals: 95 % Welch t over the "
             f"seeds{note}):\n\n" + "\n".join(lines) + "\n")
 
 
@@ -249,7 +222,8 @@ def benchmarks() -> str:
 
 BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table,
                                         "configuration": configuration, "navigator": navigator,
-                                        "navigator-headline": navigator_headline, "benchmarks": benchmarks}
+                                        "study": study,
+                                        "study-headline": study_headline, "benchmarks": benchmarks}
 
 
 def _pattern(name: str) -> re.Pattern:
