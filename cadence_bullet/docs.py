@@ -222,8 +222,7 @@ def benchmarks() -> str:
 
 BLOCKS: dict[str, Callable[[], str]] = {"depth-network": depth_network, "jetson-table": jetson_table,
                                         "configuration": configuration, "navigator": navigator,
-                                        "study": study,
-                                        "study-headline": study_headline, "benchmarks": benchmarks}
+                                        "study": study, "study-headline": study_headline, "benchmarks": benchmarks}
 
 
 def _pattern(name: str) -> re.Pattern:
